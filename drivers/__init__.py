@@ -1,0 +1,5 @@
+"""Drivers for ADC/DAC boxes: the box interface, the CAN box driver, the stage emulator."""
+
+from drivers.base import Box, BoxInfo, Health, Sample
+
+__all__ = ["Box", "BoxInfo", "Health", "Sample"]

@@ -1,0 +1,107 @@
+"""Design files: what the design module computed, read by the rest of the bench.
+
+A design file is YAML with these top-level keys (later steps add theirs)::
+
+    kind: hil-design
+    software: {name: piezo-hil, version: 0.1.0}
+    created_utc: 2026-12-14T16:00:00Z
+    plant: {...}                  # the plant file's content, verbatim
+    target: {re: -3000.0, im: 9769.9}
+    dpf: {tau_s: ..., g: ..., root: {re: ..., im: ...}, residual: ...,
+          rightmost_confirmed: true, method: {...}}
+    pi: {kp: ..., ki: ..., ...}   # from `hil design pi`
+    predictions: {...}            # from `hil design check`
+
+A design without ``dpf`` (or with ``g: 0``) is a PI-alone design.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hil import __version__, yamlio
+from hil.errors import ConfigError
+from hil.plant import Plant, plant_from_mapping
+
+
+@dataclass
+class Design:
+    """A design file in memory: the plant plus free-form sections."""
+
+    plant: Plant
+    sections: dict[str, Any] = field(default_factory=dict)
+    source: str = "<design>"
+
+    @property
+    def tau_s(self) -> float:
+        """DPF delay, s (0 when there is no DPF)."""
+        dpf = self.sections.get("dpf") or {}
+        return float(dpf.get("tau_s", 0.0))
+
+    @property
+    def g(self) -> float:
+        """DPF gain (0 when there is no DPF)."""
+        dpf = self.sections.get("dpf") or {}
+        return float(dpf.get("g", 0.0))
+
+    @property
+    def kp(self) -> float:
+        """PI proportional gain; a :class:`ConfigError` when the design has no PI yet."""
+        return self._pi("kp")
+
+    @property
+    def ki(self) -> float:
+        """PI integral gain, 1/s; a :class:`ConfigError` when the design has no PI yet."""
+        return self._pi("ki")
+
+    def _pi(self, key: str) -> float:
+        pi = self.sections.get("pi")
+        if not isinstance(pi, dict) or key not in pi:
+            raise ConfigError(
+                f"{self.source}: key 'pi.{key}': expected PI gains; run `hil design pi` first"
+            )
+        v = pi[key]
+        return yamlio.check_number(
+            v, lambda: ConfigError(f"{self.source}: key 'pi.{key}': expected a finite number")
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data in file order."""
+        out: dict[str, Any] = {
+            "kind": "hil-design",
+            "software": {"name": "piezo-hil", "version": __version__},
+            "created_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "plant": self.plant.to_dict(),
+        }
+        for k, v in self.sections.items():
+            if k not in out:
+                out[k] = v
+        return out
+
+    def save(self, path: str | Path) -> None:
+        """Write the design file."""
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(yamlio.dump(self.to_dict()), encoding="utf-8")
+        self.source = str(path)
+
+
+def load_design(path: str | Path) -> Design:
+    """Read a design file; the plant inside it is validated like a plant file."""
+    p = Path(path)
+    data = yamlio.load_file(p)
+    sec = yamlio.Section(data, str(p))
+    kind = sec.raw("kind", "hil-design")
+    if kind != "hil-design":
+        raise sec.fail("kind", "'hil-design'", kind)
+    plant = plant_from_mapping(sec.raw("plant", expected="the plant mapping"), f"{p}: plant")
+    sections = {k: v for k, v in data.items()
+                if k not in ("kind", "software", "created_utc", "plant")}
+    for name in ("dpf", "pi"):
+        if name in sections and sections[name] is not None and not isinstance(
+            sections[name], dict
+        ):
+            raise sec.fail(name, "a mapping", sections[name])
+    return Design(plant=plant, sections=sections, source=str(p))

@@ -1,0 +1,70 @@
+"""The per-step record of the loop, shared by the recorder and every reader.
+
+One fixed layout, written as ROS 2 CDR (``ros2msg`` schema, ``cdr`` message
+encoding): Foxglove decodes and plots it natively, the writer packs it with
+one precompiled :class:`struct.Struct` (no per-step dict or JSON), and a
+reader turns a whole topic into columns with one ``numpy.frombuffer``.
+All 8-byte fields come first, so CDR alignment adds no padding.
+"""
+
+from __future__ import annotations
+
+import struct
+from enum import IntFlag
+
+import numpy as np
+
+#: (name, ros2 type, numpy dtype, meaning with units)
+LOOP_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    ("k", "uint64", "<u8", "step index"),
+    ("t_ns", "int64", "<i8", "step time k*Ts, ns"),
+    ("r", "float64", "<f8", "reference, sensor V"),
+    ("y", "float64", "<f8", "measured position, sensor V"),
+    ("e", "float64", "<f8", "tracking error r - y, sensor V"),
+    ("u_pi", "float64", "<f8", "PI part of the command, DAC V"),
+    ("u_dpf", "float64", "<f8", "DPF part of the command, DAC V"),
+    ("u", "float64", "<f8", "command sent to the DAC after limits, V"),
+    ("r_um", "float64", "<f8", "reference, um"),
+    ("y_um", "float64", "<f8", "measured position, um"),
+    ("flags", "uint32", "<u4", "LoopFlags bits"),
+    ("box_status", "uint32", "<u4", "status bits of the box's sample"),
+)
+
+LOOP_SCHEMA_NAME = "hil_msgs/msg/Loop"
+LOOP_TOPIC = "/loop"
+LOOP_SCHEMA_TEXT = "\n".join(f"{t} {n}  # {doc}" for n, t, _, doc in LOOP_FIELDS) + "\n"
+
+_CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
+_FMT = {"uint64": "Q", "int64": "q", "float64": "d", "uint32": "I"}
+LOOP_STRUCT = struct.Struct("<4s" + "".join(_FMT[t] for _, t, _, _ in LOOP_FIELDS))
+LOOP_DTYPE = np.dtype([("_hdr", "V4")] + [(n, dt) for n, _, dt, _ in LOOP_FIELDS])
+assert LOOP_DTYPE.itemsize == LOOP_STRUCT.size
+
+
+class LoopFlags(IntFlag):
+    """Status bits of one step, in the ``flags`` field of ``/loop``."""
+
+    NONE = 0
+    DAC_SATURATED = 1 << 0      #: command clipped at a DAC limit
+    SLEW_LIMITED = 1 << 1       #: command limited by the slew limit
+    SAMPLE_MISSING = 1 << 2     #: no sample this step; last output held
+    SAMPLE_LATE = 1 << 3        #: sample arrived after its deadline
+    SENSOR_RANGE = 1 << 4       #: sensor reading outside its allowed range
+    INTEGRATOR_HELD = 1 << 5    #: PI integrator frozen (anti-windup)
+    OVERRUN = 1 << 6            #: real time: step started late by more than Ts
+    RAMPING_TO_SAFE = 1 << 7    #: stopping: output ramps to its safe value
+
+
+def pack_loop(
+    k: int, t_ns: int, r: float, y: float, e: float, u_pi: float, u_dpf: float,
+    u: float, r_um: float, y_um: float, flags: int, box_status: int,
+) -> bytes:
+    """One ``/loop`` message payload."""
+    return LOOP_STRUCT.pack(
+        _CDR_HEADER, k, t_ns, r, y, e, u_pi, u_dpf, u, r_um, y_um, flags, box_status
+    )
+
+
+def unpack_loop(payloads: bytes) -> np.ndarray:
+    """Concatenated ``/loop`` payloads -> structured array with the fields above."""
+    return np.frombuffer(payloads, dtype=LOOP_DTYPE)

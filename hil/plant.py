@@ -1,0 +1,242 @@
+"""Plant files: the stage's identified transfer function G(s), DAC volts to sensor volts.
+
+A plant file is YAML::
+
+    name: stage-paper
+    source: "Paper eq. (1), identified from 0.05 Hz-10 kHz white noise"
+    units: {input: V, output: V}
+    num: [592.8, -1.699e+7, 2.556e+11]        # descending powers of s
+    den: [1, 6662, 1.089e+8, 3.472e+11]
+    band_hz: [1, 4000]                        # where the identification holds
+
+Any order n >= 1 is accepted, with a numerator of degree <= n. One loader,
+:func:`load_plant`, validates every file and raises :class:`PlantError`
+naming the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hil import yamlio
+from hil.errors import PlantError
+
+#: sensor sensitivity of the paper's stage, V per micrometre
+SENSOR_V_PER_UM = 0.148
+
+_KEYS = ("name", "source", "description", "units", "num", "den", "band_hz",
+         "sensor_v_per_um", "variant_of", "variant")
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A proper SISO transfer function ``G(s) = num(s) / den(s)``.
+
+    Parameters
+    ----------
+    num : array_like
+        Numerator coefficients, descending powers of s.
+    den : array_like
+        Denominator coefficients, descending powers of s; ``den[0] != 0``.
+    name : str
+        Short name, used in reports and file names.
+    source : str
+        Where the model comes from.
+    units : dict
+        ``{"input": ..., "output": ...}``.
+    band_hz : tuple of float or None
+        Frequency band where the identification holds.
+    sensor_v_per_um : float
+        Sensor volts per micrometre of stage travel.
+    meta : dict
+        Other keys of the file, kept for provenance (``variant_of``, ``variant``, ...).
+
+    Notes
+    -----
+    The stored coefficients are normalised so that ``den`` is monic and
+    ``num`` has exactly ``n`` + 1 entries (leading zeros padded), which is
+    the form of eq. (4): ``a = den[1:]``, ``b = num``.
+    """
+
+    num: NDArray[np.float64]
+    den: NDArray[np.float64]
+    name: str = "plant"
+    source: str = ""
+    units: dict[str, str] = field(default_factory=lambda: {"input": "V", "output": "V"})
+    band_hz: tuple[float, float] | None = None
+    sensor_v_per_um: float = SENSOR_V_PER_UM
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_coeffs(cls, num: ArrayLike, den: ArrayLike, **kw: Any) -> Plant:
+        """Build a plant from coefficient lists, checking properness.
+
+        Raises
+        ------
+        PlantError
+            If ``den`` is empty or has a zero leading coefficient, or if the
+            numerator degree exceeds the denominator degree.
+        """
+        n_arr = np.atleast_1d(np.asarray(num, dtype=float))
+        d_arr = np.atleast_1d(np.asarray(den, dtype=float))
+        if d_arr.size < 2:
+            raise PlantError("den: expected at least 2 coefficients (order n >= 1)")
+        if d_arr[0] == 0.0:
+            raise PlantError("den: expected a nonzero leading coefficient, got 0")
+        # strip leading numerator zeros, then check properness
+        nz = np.flatnonzero(n_arr)
+        n_trim = n_arr[nz[0]:] if nz.size else np.zeros(1)
+        if n_trim.size > d_arr.size:
+            raise PlantError(
+                f"improper G(s): numerator degree {n_trim.size - 1} exceeds "
+                f"denominator degree {d_arr.size - 1}; expected degree <= {d_arr.size - 1}"
+            )
+        lead = d_arr[0]
+        d_norm = d_arr / lead
+        n_norm = np.zeros(d_arr.size)
+        n_norm[d_arr.size - n_trim.size:] = n_trim / lead
+        return cls(num=n_norm, den=d_norm, **kw)
+
+    # ------------------------------------------------------------ properties
+    @property
+    def order(self) -> int:
+        """Order n of the denominator."""
+        return int(self.den.size - 1)
+
+    @property
+    def a(self) -> NDArray[np.float64]:
+        """``a_{n-1}, ..., a_0`` of eq. (4) (monic denominator without its leading 1)."""
+        return self.den[1:]
+
+    @property
+    def b(self) -> NDArray[np.float64]:
+        """``b_n, ..., b_0`` of eq. (4) (numerator padded to n + 1 entries)."""
+        return self.num
+
+    def poles(self) -> NDArray[np.complex128]:
+        """Open-loop poles, sorted by decreasing real part."""
+        p = np.asarray(np.roots(self.den), dtype=np.complex128)
+        out: NDArray[np.complex128] = p[np.lexsort((-p.imag, -p.real))]
+        return out
+
+    def dc_gain(self) -> float:
+        """G(0)."""
+        return float(self.num[-1] / self.den[-1])
+
+    def __call__(self, s: ArrayLike) -> NDArray[np.complex128]:
+        """Evaluate G(s) at complex points ``s``."""
+        s_arr = np.asarray(s, dtype=np.complex128)
+        out = np.asarray(np.polyval(self.num, s_arr) / np.polyval(self.den, s_arr),
+                         dtype=np.complex128)
+        return out
+
+    def freqresp(self, f_hz: ArrayLike) -> NDArray[np.complex128]:
+        """Frequency response at frequencies ``f_hz`` (Hz)."""
+        return self(2j * np.pi * np.asarray(f_hz, dtype=float))
+
+    def derivative(self, s: ArrayLike) -> NDArray[np.complex128]:
+        """dG/ds at complex points ``s``."""
+        s_arr = np.asarray(s, dtype=complex)
+        n, dn = np.polyval(self.num, s_arr), np.polyval(np.polyder(self.num), s_arr)
+        d, dd = np.polyval(self.den, s_arr), np.polyval(np.polyder(self.den), s_arr)
+        return (dn * d - n * dd) / (d * d)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plant as plain data, in the plant-file layout (for design files)."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "source": self.source,
+            "units": dict(self.units),
+            "num": [float(x) for x in self.num],
+            "den": [float(x) for x in self.den],
+        }
+        if self.band_hz is not None:
+            out["band_hz"] = [float(self.band_hz[0]), float(self.band_hz[1])]
+        out["sensor_v_per_um"] = float(self.sensor_v_per_um)
+        out.update(self.meta)
+        return out
+
+
+def plant_from_mapping(data: Any, source: str) -> Plant:
+    """Validate a loaded plant mapping (a whole file or a design file's ``plant`` key)."""
+    sec = yamlio.Section(data, source, error=PlantError)
+    sec.check_unknown(_KEYS)
+    num = sec.numbers("num")
+    den = sec.numbers("den", min_len=2)
+    if den[0] == 0.0:
+        raise sec.fail("den", "a nonzero leading coefficient (den[0])", den[0])
+    first_nz = next((i for i, x in enumerate(num) if x != 0.0), len(num))
+    deg_num = len(num) - 1 - first_nz if first_nz < len(num) else 0
+    if deg_num > len(den) - 1:
+        raise sec.fail(
+            "num",
+            f"a proper G(s): numerator degree <= denominator degree {len(den) - 1}",
+            f"degree {deg_num}",
+        )
+    units_sec = sec.section("units", {"input": "V", "output": "V"})
+    units = {
+        "input": units_sec.string("input", "V"),
+        "output": units_sec.string("output", "V"),
+    }
+    units_sec.check_unknown(("input", "output"))
+    band: tuple[float, float] | None = None
+    if sec.has("band_hz"):
+        lo_hi = sec.numbers("band_hz", min_len=2)
+        if len(lo_hi) != 2 or not (0 <= lo_hi[0] < lo_hi[1]):
+            raise sec.fail("band_hz", "[low, high] with 0 <= low < high", lo_hi)
+        band = (lo_hi[0], lo_hi[1])
+    name = sec.string("name", Path(source).stem if source else "plant")
+    meta = {k: data[k] for k in ("variant_of", "variant", "description") if k in data}
+    try:
+        return Plant.from_coeffs(
+            num,
+            den,
+            name=name,
+            source=sec.string("source", ""),
+            units=units,
+            band_hz=band,
+            sensor_v_per_um=sec.number("sensor_v_per_um", SENSOR_V_PER_UM, positive=True),
+            meta=meta,
+        )
+    except PlantError as exc:
+        raise PlantError(f"{source}: {exc}") from None
+
+
+def load_plant(path: str | Path) -> Plant:
+    """Load and validate a plant file.
+
+    Parameters
+    ----------
+    path : str or Path
+        YAML plant file.
+
+    Returns
+    -------
+    Plant
+
+    Raises
+    ------
+    PlantError
+        On a missing file, a missing or unknown key, a value that is not a
+        finite number, a zero leading denominator coefficient or an improper G.
+    """
+    p = Path(path)
+    try:
+        data = yamlio.load_file(p)
+    except PlantError:
+        raise
+    except Exception as exc:  # ConfigError from the reader: re-type it
+        raise PlantError(str(exc)) from None
+    if isinstance(data, dict) and "plant" in data and "num" not in data:
+        data = data["plant"]  # a design file also holds its plant
+    return plant_from_mapping(data, str(p))
+
+
+def save_plant(plant: Plant, path: str | Path) -> None:
+    """Write a plant file that :func:`load_plant` reads back to the same plant."""
+    Path(path).write_text(yamlio.dump(plant.to_dict()), encoding="utf-8")
