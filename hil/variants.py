@@ -1,0 +1,148 @@
+"""Plant variants: the stage with its resonance moved (the loaded stage, Fig. 14).
+
+Definition used throughout the bench
+------------------------------------
+The *resonance frequency* of a plant model is the natural frequency
+``|p| / (2 pi)`` of its most lightly damped complex pole pair ``p, conj(p)``
+(smallest damping ratio ``zeta = -Re p / |p|``). For eq. (1) that is
+1574.36 Hz (zeta = 0.1574); the peak of ``|G(j w)|`` is at 1498.8 Hz and the
+damped frequency ``Im p / (2 pi)`` is 1554.7 Hz. The paper's 1616 Hz was read
+off the measured stage, not off eq. (1), so none of these three equals it.
+
+How a resonance is moved
+------------------------
+The paper's loaded stage has its resonance lowered from 1616 Hz to 1415 Hz
+by a load. A load adds mass, so the natural frequency falls and the damping
+ratio stays (to first order); the stage's static stiffness, hence ``G(0)``,
+does not change. :func:`move_resonance` therefore
+
+* scales the pair's natural frequency by ``k`` and keeps its damping ratio:
+  ``s^2 + 2 zeta w_n s + w_n^2  ->  s^2 + 2 zeta k w_n s + k^2 w_n^2``;
+* keeps every other pole and every zero where it is;
+* rescales the numerator so that ``G(0)`` is unchanged.
+
+The scale is the paper's *ratio*: ``k = 1415 / 1616`` (the model's 1574.36 Hz
+becomes 1378.5 Hz). Frequencies in the paper's scale ("paper Hz") are
+``1616 * k``; the sweep reports both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hil.errors import DesignError
+from hil.plant import Plant
+
+#: the paper's unloaded and loaded resonance frequencies, Hz (section IV.D)
+PAPER_UNLOADED_HZ = 1616.0
+PAPER_LOADED_HZ = 1415.0
+
+
+@dataclass(frozen=True)
+class Resonance:
+    """The most lightly damped complex pole pair of a plant."""
+
+    pole: complex
+    natural_hz: float
+    zeta: float
+    peak_hz: float
+
+    @property
+    def damped_hz(self) -> float:
+        """Damped frequency Im(p) / 2 pi, Hz."""
+        return abs(self.pole.imag) / (2 * np.pi)
+
+
+def resonance(plant: Plant) -> Resonance:
+    """Find the resonance of a plant (see the module notes for the definition).
+
+    Parameters
+    ----------
+    plant : Plant
+        A plant with at least one complex pole pair.
+
+    Returns
+    -------
+    Resonance
+        The pole (upper half plane), natural frequency |p|/2pi (Hz), damping
+        ratio and the frequency of the peak of |G(j w)| (Hz, informative).
+
+    Raises
+    ------
+    DesignError
+        When the plant has no complex pole pair.
+    """
+    p = plant.poles()
+    cplx = p[p.imag > 1e-9 * np.maximum(1.0, np.abs(p))]
+    if cplx.size == 0:
+        raise DesignError(f"plant {plant.name!r}: no complex pole pair, no resonance to move")
+    zeta = -cplx.real / np.abs(cplx)
+    i = int(np.argmin(zeta))
+    pole = complex(cplx[i])
+    wn = abs(pole)
+    f = np.linspace(0.2, 3.0, 20001) * wn / (2 * np.pi)
+    mag = np.abs(plant.freqresp(f))
+    return Resonance(pole=pole, natural_hz=wn / (2 * np.pi), zeta=float(zeta[i]),
+                     peak_hz=float(f[int(np.argmax(mag))]))
+
+
+def move_resonance(plant: Plant, scale: float, name: str | None = None) -> Plant:
+    """Scale the resonance's natural frequency by ``scale``, keeping zeta and G(0).
+
+    Parameters
+    ----------
+    plant : Plant
+        The nominal plant.
+    scale : float
+        Ratio new / old natural frequency, > 0.
+    name : str, optional
+        Name of the new plant (default ``<name>-res<scale>``).
+
+    Returns
+    -------
+    Plant
+        The moved plant, with ``variant_of`` and ``variant`` in its metadata.
+    """
+    if not (scale > 0 and np.isfinite(scale)):
+        raise DesignError(f"resonance scale must be > 0, got {scale!r}")
+    res = resonance(plant)
+    poles = plant.poles()
+    # remove exactly one conjugate pair (closest to res.pole) and put the moved one back
+    j_up = int(np.argmin(np.abs(poles - res.pole)))
+    rest = np.delete(poles, j_up)
+    j_dn = int(np.argmin(np.abs(rest - np.conj(res.pole))))
+    rest = np.delete(rest, j_dn)
+    wn = abs(res.pole) * scale
+    pair = np.array([1.0, 2 * res.zeta * wn, wn * wn])
+    den = np.real(np.polymul(np.poly(rest), pair)) if rest.size else pair
+    num = np.asarray(plant.num, dtype=float)
+    g0_old = plant.dc_gain()
+    g0_new = float(np.polyval(num, 0.0) / np.polyval(den, 0.0))
+    if g0_new == 0.0:
+        raise DesignError("plant has G(0) = 0; cannot keep the static gain")
+    num = num * (g0_old / g0_new)
+    meta = dict(plant.meta)
+    meta["variant_of"] = plant.name
+    meta["variant"] = (
+        f"resonance natural frequency x{scale:.6g} "
+        f"({res.natural_hz:.2f} -> {res.natural_hz * scale:.2f} Hz), zeta {res.zeta:.4f} "
+        f"kept, zeros and other poles kept, G(0) kept"
+    )
+    return Plant.from_coeffs(
+        num, den, name=name or f"{plant.name}-res{scale:.4g}",
+        source=plant.source, units=dict(plant.units), band_hz=plant.band_hz,
+        sensor_v_per_um=plant.sensor_v_per_um, meta=meta,
+    )
+
+
+def loaded_plant(plant: Plant) -> Plant:
+    """The paper's loaded stage: resonance scaled by 1415 / 1616."""
+    return move_resonance(plant, PAPER_LOADED_HZ / PAPER_UNLOADED_HZ, name="stage-loaded")
+
+
+def paper_scale_hz(scale: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
+    """A resonance scale expressed in the paper's Hz (1616 Hz = scale 1)."""
+    return PAPER_UNLOADED_HZ * scale
