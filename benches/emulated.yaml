@@ -16,10 +16,30 @@ box:
   heartbeat_timeout_s: 1.0
   dac: {min_v: 0.0, max_v: 10.0, bits: 16}
   adc: {min_v: 0.0, max_v: 10.0, bits: 16}
-emulator:
+emulator:                   # the stage's physics (drivers/emulator, docs/emulator.md)
   run: inprocess            # inprocess (stepped in the caller's thread) | process
   plant: ../designs/stage-paper.yaml
-  seed: 1
+  seed: 1                   # sensor noise (and default fault) seed
+  ideal: false              # true: every nonlinearity and the noise off
+  hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
+    enabled: true
+    model: bouc-wen         # bouc-wen | prandtl-ishlinskii
+    parameters: {alpha: 0.17, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
+    substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
+  noise: {enabled: true, rms_nm: 2.07}                 # sensor resolution of the paper
+  dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0, slew_v_per_s: 1.0e+6}  # input-referred
+  faults:                   # for the executive's tests; the CAN node applies frame faults
+    enabled: false
+    drop_rate: 0.0
+    duplicate_rate: 0.0
+    delay_rate: 0.0
+    delay_cycles: 1
+    reorder_rate: 0.0
+    corrupt_rate: 0.0
+    heartbeat_stop_at_cycle: null
+    freeze_sensor_at_cycle: null
 limits:
   dac_min_v: 0.0
   dac_max_v: 10.0
