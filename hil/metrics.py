@@ -1,0 +1,426 @@
+"""The paper's metrics (section IV), vectorised, from a run's signals alone.
+
+* Tracking (eqs. 26-28): e_m and e_rms after the best shift k*, k searched over
+  [0, T/Ts], over the whole periods of the measured window t >= t_start_s.
+* Frequency response of a white-noise run: H1 = P_ry / P_rr (Welch averages) with
+  its coherence, and the -3 dB bandwidth.
+* Step: rise time (10-90 %), settling time (2 % band), overshoot.
+* Hysteresis width h/H (notes/contracts.md): x = r, y = measured position, rising
+  and falling branches averaged on a common grid of x over their overlap,
+  h = max |y_rise - y_fall|, H = max(y) - min(y).
+* Timing of real-time runs: overrun share, lateness and compute-time percentiles.
+
+:func:`run_metrics` picks what applies to a run (by its reference ``kind``) and
+returns plain JSON-able data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from scipy import signal
+
+from hil.errors import LogError
+from hil.logread import Run
+
+_BLOCK = 1 << 21  # elements per vectorised block of the shift search
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """Eqs. (26)-(28) over ``periods`` whole periods of ``period_samples`` samples."""
+
+    k_star: int
+    shift_s: float
+    e_m_pct: float
+    e_rms_pct: float
+    e_m_unshifted_pct: float
+    periods: int
+    period_samples: int
+    pp: float
+
+
+@dataclass(frozen=True)
+class FreqResponse:
+    """H1 estimate of r -> y and its -3 dB bandwidth."""
+
+    f_hz: np.ndarray
+    h: np.ndarray
+    coherence: np.ndarray
+    ref_gain: float
+    bandwidth_hz: float | None
+    peak_db: float
+    band_hz: tuple[float, float]
+    nperseg: int
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able figures (no arrays)."""
+        coh_bw = None
+        if self.bandwidth_hz is not None:
+            coh_bw = float(np.interp(self.bandwidth_hz, self.f_hz, self.coherence))
+        return {"bandwidth_hz": self.bandwidth_hz, "peak_db": self.peak_db,
+                "ref_db": 20 * math.log10(self.ref_gain), "coherence_at_bw": coh_bw,
+                "band_hz": list(self.band_hz), "nperseg": self.nperseg,
+                "resolution_hz": float(self.f_hz[1] - self.f_hz[0])}
+
+
+@dataclass(frozen=True)
+class Step:
+    """Step response figures; times from the step instant."""
+
+    step: float
+    y0: float
+    y_final: float
+    rise_s: float | None
+    settling_s: float | None
+    overshoot_pct: float
+
+
+@dataclass(frozen=True)
+class Hysteresis:
+    """Hysteresis width of the loop y(x)."""
+
+    h: float
+    H: float
+    width_pct: float
+    x_grid: np.ndarray
+    y_rise: np.ndarray
+    y_fall: np.ndarray
+
+    def summary(self) -> dict[str, float]:
+        """JSON-able figures."""
+        return {"h_um": self.h, "H_um": self.H, "width_pct": self.width_pct}
+
+
+# --------------------------------------------------------------------------- tracking
+
+
+def _max_err(rp: np.ndarray, ymax: np.ndarray, ymin: np.ndarray, ks: np.ndarray,
+             cols: np.ndarray) -> np.ndarray:
+    """max_j |y - r(j - k)| over the columns ``cols`` for each shift in ``ks``."""
+    p = rp.shape[0]
+    out = np.empty(ks.shape[0])
+    step = max(1, _BLOCK // max(1, cols.shape[0]))
+    hi, lo = ymax[cols], ymin[cols]
+    for i in range(0, ks.shape[0], step):
+        kb = ks[i: i + step]
+        c = rp[(cols[None, :] - kb[:, None]) % p]
+        out[i: i + step] = np.maximum(hi[None, :] - c, c - lo[None, :]).max(axis=1)
+    return out
+
+
+def best_shift(r: np.ndarray, y: np.ndarray, period_samples: int) -> Tracking:
+    """e_m, e_rms and k* of eqs. (26)-(28) over the whole periods of ``r``, ``y``.
+
+    Parameters
+    ----------
+    r, y : ndarray
+        Reference and measured position over the measured window (same units);
+        ``r`` is periodic with ``period_samples`` samples.
+    period_samples : int
+        T / Ts.
+
+    Notes
+    -----
+    The shifted reference r(t - k Ts) is taken from the periodic reference itself,
+    so it needs no sample before the window. Because r repeats, the maximum over all
+    periods reduces to the per-phase extremes of y, and the search over k in
+    [0, T/Ts] is exact: every k whose lower bound (the maximum over a subset of
+    phases) does not exceed the best exact value found is evaluated exactly.
+    Ties go to the smallest k.
+    """
+    p = int(period_samples)
+    if p < 2:
+        raise LogError(f"tracking: a period of {p} samples is too short")
+    n = (min(r.shape[0], y.shape[0]) // p) * p
+    if n == 0:
+        raise LogError(f"tracking: the window ({r.shape[0]} samples) holds no whole period "
+                       f"of {p} samples")
+    rw = np.asarray(r[:n], dtype=np.float64)
+    yw = np.asarray(y[:n], dtype=np.float64)
+    yr = yw.reshape(-1, p)
+    rp = rw[:p]
+    ymax, ymin = yr.max(axis=0), yr.min(axis=0)
+    ks = np.arange(p + 1)
+    cols = np.arange(p)
+    if (p + 1) * p <= 4 * _BLOCK:
+        exact = _max_err(rp, ymax, ymin, ks, cols)
+        k_star = int(np.argmin(exact))
+        best = float(exact[k_star])
+    else:
+        stride = math.ceil((p + 1) * p / (2 * _BLOCK))
+        lb = _max_err(rp, ymax, ymin, ks, cols[::stride])
+        order = np.argsort(lb, kind="stable")
+        best, k_star = math.inf, 0
+        for i in range(0, order.shape[0], 32):
+            cand = order[i: i + 32]
+            if lb[cand[0]] > best:
+                break
+            ex = _max_err(rp, ymax, ymin, cand, cols)
+            for k, v in zip(cand.tolist(), ex.tolist(), strict=True):
+                if v < best or (v == best and k < k_star):
+                    best, k_star = v, int(k)
+    pp = float(rw.max() - rw.min())
+    if pp <= 0:
+        raise LogError("tracking: the reference does not move (max(r) - min(r) = 0)")
+    shifted = np.roll(rw, k_star)  # r(t - k* Ts); whole periods, so the roll is exact
+    err = yw - shifted
+    return Tracking(
+        k_star=k_star, shift_s=float("nan"), e_m_pct=100.0 * float(np.abs(err).max()) / pp,
+        e_rms_pct=100.0 * float(np.sqrt(np.mean(err * err))) / pp,
+        e_m_unshifted_pct=100.0 * float(np.abs(yw - rw).max()) / pp,
+        periods=n // p, period_samples=p, pp=pp)
+
+
+def _window(run: Run) -> int:
+    """Index of the first sample of the measured window (t >= t_start_s)."""
+    t0 = float(run.params.get("t_start_s", 0.0))
+    t = run.t_s
+    return int(np.searchsorted(t, t0 - 1e-12))
+
+
+def _period(run: Run) -> int:
+    f = run.params.get("freq_hz")
+    if not isinstance(f, int | float) or f <= 0:
+        raise LogError(f"{run.path}: hil.run.params has no positive 'freq_hz'")
+    return round(1.0 / (float(f) * run.ts_s))
+
+
+def tracking(run: Run) -> Tracking:
+    """Eqs. (26)-(28) of a periodic run (triangle or sine), in um."""
+    i0 = _window(run)
+    p = _period(run)
+    r, y = run.col("r_um")[i0:], run.col("y_um")[i0:]
+    tr = best_shift(r, y, p)
+    return Tracking(**{**asdict(tr), "shift_s": tr.k_star * run.ts_s})
+
+
+# --------------------------------------------------------------------------- hysteresis
+
+
+def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresis:
+    """Hysteresis width per notes/contracts.md.
+
+    Samples are split by the sign of dx/dt (central difference); each branch is
+    averaged in ``bins`` equal bins of x over the overlap of the two branches; h is
+    the largest gap between the branches over bins that both populate.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    dx = np.gradient(x)
+    rise, fall = dx > 0, dx < 0
+    if not rise.any() or not fall.any():
+        raise LogError("hysteresis: the reference needs both rising and falling parts")
+    lo = max(x[rise].min(), x[fall].min())
+    hi = min(x[rise].max(), x[fall].max())
+    if not hi > lo:
+        raise LogError("hysteresis: the rising and falling branches do not overlap in x")
+    edges = np.linspace(lo, hi, bins + 1)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+
+    def branch(sel: np.ndarray) -> np.ndarray:
+        xs, ys = x[sel], y[sel]
+        inside = (xs >= lo) & (xs <= hi)
+        idx = np.minimum(((xs[inside] - lo) / (hi - lo) * bins).astype(np.int64), bins - 1)
+        cnt = np.bincount(idx, minlength=bins)
+        tot = np.bincount(idx, weights=ys[inside], minlength=bins)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+
+    yr, yf = branch(rise), branch(fall)
+    both = ~(np.isnan(yr) | np.isnan(yf))
+    h = float(np.abs(yr[both] - yf[both]).max())
+    big_h = float(y.max() - y.min())
+    return Hysteresis(h=h, H=big_h, width_pct=100.0 * h / big_h if big_h > 0 else math.nan,
+                      x_grid=centres, y_rise=yr, y_fall=yf)
+
+
+def hysteresis(run: Run) -> Hysteresis:
+    """Hysteresis width of a periodic run over whole periods of its window, in um."""
+    i0 = _window(run)
+    p = _period(run)
+    r, y = run.col("r_um")[i0:], run.col("y_um")[i0:]
+    n = (r.shape[0] // p) * p
+    if n == 0:
+        raise LogError(f"{run.path}: the measured window holds no whole period")
+    return hysteresis_width(r[:n], y[:n])
+
+
+# --------------------------------------------------------------------------- frequency
+
+
+def h1_estimate(r: np.ndarray, y: np.ndarray, fs_hz: float, band_hz: tuple[float, float],
+                nperseg: int | None = None, min_coherence: float = 0.5) -> FreqResponse:
+    """H1 = P_ry / P_rr (Hann-windowed Welch, 50 % overlap) and the -3 dB bandwidth.
+
+    The 0 dB reference is the median gain of the first five bins of the band
+    (1 for a loop with integral action); the bandwidth is the first frequency in
+    the band where the gain falls 3 dB below it, interpolated in dB between bins.
+    Bins below ``min_coherence`` are not used for the reference.
+    """
+    r = np.asarray(r, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if nperseg is None:
+        nperseg = int(min(8192, 2 ** math.floor(math.log2(max(16, r.shape[0] // 8)))))
+    if r.shape[0] < nperseg:
+        raise LogError(f"frequency response: {r.shape[0]} samples, fewer than one segment "
+                       f"of {nperseg}")
+    f, prr = signal.welch(r, fs=fs_hz, nperseg=nperseg)
+    _, pyy = signal.welch(y, fs=fs_hz, nperseg=nperseg)
+    _, pry = signal.csd(r, y, fs=fs_hz, nperseg=nperseg)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h = pry / prr
+        coh = np.abs(pry) ** 2 / (prr * pyy)
+    coh = np.nan_to_num(coh)
+    lo, hi = band_hz
+    inband = (f >= lo) & (f <= hi) & (f > 0)
+    idx = np.flatnonzero(inband)
+    if idx.size < 6:
+        raise LogError(f"frequency response: the band {lo}-{hi} Hz holds fewer than 6 bins")
+    good = idx[coh[idx] >= min_coherence]
+    ref_bins = good[:5] if good.size >= 5 else idx[:5]
+    ref = float(np.median(np.abs(h[ref_bins])))
+    mag_db = 20 * np.log10(np.maximum(np.abs(h[idx]), 1e-300) / ref)
+    below = np.flatnonzero(mag_db < -3.0)
+    bw: float | None = None
+    if below.size:
+        j = int(below[0])
+        if j == 0:
+            bw = float(f[idx[0]])
+        else:
+            f1, f2 = f[idx[j - 1]], f[idx[j]]
+            m1, m2 = mag_db[j - 1], mag_db[j]
+            bw = float(f1 + (-3.0 - m1) * (f2 - f1) / (m2 - m1))
+    return FreqResponse(f_hz=f, h=h, coherence=coh, ref_gain=ref, bandwidth_hz=bw,
+                        peak_db=float(mag_db.max()), band_hz=(float(lo), float(hi)),
+                        nperseg=nperseg)
+
+
+def frequency_response(run: Run, nperseg: int | None = None) -> FreqResponse:
+    """H1 of r -> y of a white-noise run over its measured window."""
+    i0 = _window(run)
+    band = run.params.get("band_hz")
+    fs = 1.0 / run.ts_s
+    if not (isinstance(band, list | tuple) and len(band) == 2):
+        band = [1.0, fs / 2]
+    r, y = run.col("r_um")[i0:], run.col("y_um")[i0:]
+    return h1_estimate(r, y, fs, (float(band[0]), float(band[1])), nperseg=nperseg)
+
+
+# --------------------------------------------------------------------------- step
+
+
+def _crossing(t: np.ndarray, v: np.ndarray, level: float) -> float | None:
+    """First time v reaches ``level`` (v starts below), linear interpolation."""
+    above = np.flatnonzero(v >= level)
+    if above.size == 0:
+        return None
+    i = int(above[0])
+    if i == 0:
+        return float(t[0])
+    return float(t[i - 1] + (level - v[i - 1]) * (t[i] - t[i - 1]) / (v[i] - v[i - 1]))
+
+
+def step_response(t: np.ndarray, y: np.ndarray, t_step: float, step: float | None = None,
+                  pre_s: float = 2e-3, final_frac: float = 0.2,
+                  band: float = 0.02) -> Step:
+    """Rise time 10-90 %, settling time into a ``band`` (2 %) and overshoot.
+
+    y0 is the mean of y over ``pre_s`` before the step, the final value the mean over
+    the last ``final_frac`` of the record after it. Times count from ``t_step``.
+    The step's size is y_final - y0 (``step`` only gives its expected sign).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    pre = (t < t_step) & (t >= t_step - pre_s)
+    post = t >= t_step
+    if not pre.any():
+        pre = t < t_step
+    if not pre.any() or post.sum() < 10:
+        raise LogError(f"step: the record needs samples before and after t_step = {t_step} s")
+    tp, yp = t[post], y[post]
+    y0 = float(y[pre].mean())
+    nf = max(1, int(final_frac * tp.shape[0]))
+    yf = float(yp[-nf:].mean())
+    d = yf - y0
+    if d == 0 or (step is not None and d * step < 0):
+        raise LogError(f"step: the output does not follow the step (y0 {y0:.6g}, "
+                       f"final {yf:.6g})")
+    v = (yp - y0) / d  # normalised: 0 -> 1 whatever the sign
+    t10, t90 = _crossing(tp, v, 0.1), _crossing(tp, v, 0.9)
+    rise = None if t10 is None or t90 is None else t90 - t10
+    out = np.flatnonzero(np.abs(v - 1.0) > band)
+    settle: float | None
+    if out.size == 0:
+        settle = 0.0
+    elif out[-1] >= tp.shape[0] - 1:
+        settle = None
+    else:
+        i = int(out[-1])
+        e1, e2 = abs(v[i] - 1.0), abs(v[i + 1] - 1.0)
+        frac = (e1 - band) / (e1 - e2) if e1 != e2 else 1.0
+        settle = float(tp[i] + frac * (tp[i + 1] - tp[i]) - t_step)
+    return Step(step=d, y0=y0, y_final=yf, rise_s=rise, settling_s=settle,
+                overshoot_pct=100.0 * max(0.0, float(v.max()) - 1.0))
+
+
+def step(run: Run) -> Step:
+    """Step figures of a step run (um)."""
+    t_step = float(run.params.get("t_step_s", run.params.get("t_start_s", 0.0)))
+    s = run.params.get("step_um")
+    return step_response(run.t_s, run.col("y_um"), t_step,
+                         float(s) if isinstance(s, int | float) else None)
+
+
+# --------------------------------------------------------------------------- timing
+
+
+def timing_stats(run: Run) -> dict[str, Any] | None:
+    """Overruns and lateness of a real-time run (None for a lockstep run)."""
+    tm = run.timing
+    if tm is None:
+        return None
+    names = tm.dtype.names or ()
+    n = int(tm.shape[0])
+    out: dict[str, Any] = {"steps": n}
+    if "overruns" in names:
+        ov = int(tm["overruns"][-1]) if n else 0
+        out["overruns"] = ov
+        out["overrun_share_pct"] = 100.0 * ov / n if n else 0.0
+    for key in ("lateness_ns", "compute_ns"):
+        if key in names and n:
+            v = tm[key].astype(np.float64) * 1e-3
+            q = np.percentile(v, [50, 99, 99.9])
+            base = key.removesuffix("_ns")
+            out[f"{base}_us"] = {"p50": float(q[0]), "p99": float(q[1]),
+                                 "p99_9": float(q[2]), "max": float(v.max())}
+    return out
+
+
+# --------------------------------------------------------------------------- per run
+
+
+def run_metrics(run: Run) -> dict[str, Any]:
+    """Every metric that applies to ``run``, as JSON-able data."""
+    out: dict[str, Any] = {
+        "file": str(run.path), "run_id": run.run_id, "experiment": run.experiment,
+        "controller": run.controller, "kind": run.kind, "steps": run.steps,
+        "ts_s": run.ts_s, "stop_reason": run.stop_reason, "truncated": run.truncated,
+        "params": run.params,
+    }
+    kind = run.kind
+    if kind in ("triangle", "sine"):
+        tr = tracking(run)
+        out["tracking"] = {k: v for k, v in asdict(tr).items()}
+        out["hysteresis"] = hysteresis(run).summary()
+    elif kind == "noise":
+        out["frequency_response"] = frequency_response(run).summary()
+    elif kind == "step":
+        out["step"] = asdict(step(run))
+    tm = timing_stats(run)
+    if tm is not None:
+        out["timing"] = tm
+    return out
