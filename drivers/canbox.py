@@ -1,0 +1,304 @@
+"""The CAN box driver: :class:`drivers.base.Box` over any python-can interface.
+
+Two cycles (``box.cycle``), both CiA 301/401 shaped (see ``drivers/box.dbc``):
+
+* ``canopen``: COMMAND (RPDO1, 0x200+N), then SYNC (0x080); at SYNC the box
+  applies the last command and samples; it answers SAMPLE (TPDO1, 0x180+N).
+* ``compact``: COMMAND only; the command is the SYNC; the box answers SAMPLE.
+
+The driver opens the bus with the bench's keyword arguments, starts the node
+(NMT start) and waits for its heartbeat (0x700+N), then runs the cycle. A
+sample answering an older sequence number is *late*, a cycle without a sample
+within ``timeout_s`` is *lost*, a frame that fails to decode is *bad*.
+
+For the in-process emulator the driver takes a *peer*: an object it steps in
+the caller's thread (``peer.service()``) right before it looks for a frame,
+so a lockstep cycle needs no thread switch.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any, Protocol
+
+import can
+
+from drivers import codec
+from drivers.base import Box, BoxInfo, Health, Sample
+from drivers.config import BoxConfig
+from drivers.vbus import FastVirtualBus
+from hil.bench import Bench
+from hil.errors import BoxError, LinkError
+
+log = logging.getLogger(__name__)
+
+#: how long one blocking receive may take while waiting for the heartbeat, s
+_HB_POLL_S = 0.05
+
+
+class Peer(Protocol):
+    """Something on the bus that the driver steps in its own thread (the in-process emulator)."""
+
+    def open(self) -> None:
+        """Join the bus."""
+
+    def service(self) -> bool:
+        """Handle every frame waiting for it; True when frames of its are still due later."""
+
+    def close(self) -> None:
+        """Leave the bus."""
+
+
+def open_bus(cfg: BoxConfig, filters: list[dict[str, Any]] | None) -> can.BusABC:
+    """Open the python-can bus the bench names; failures are a :class:`LinkError`."""
+    kwargs = cfg.bus_kwargs()
+    where = f"{cfg.source}: box.can: cannot open interface {cfg.can.interface!r} " \
+            f"channel {cfg.can.channel!r}"
+    try:
+        if cfg.can.interface == "virtual":
+            kwargs.pop("interface")
+            return FastVirtualBus(can_filters=filters, **kwargs)
+        return can.Bus(can_filters=filters, **kwargs)
+    except (can.CanError, OSError, ImportError, ValueError, TypeError, NotImplementedError) as exc:
+        raise LinkError(f"{where}: {type(exc).__name__}: {exc}") from None
+
+
+class CanBox(Box):
+    """The ADC/DAC box on CAN (classic or FD), both protocol cycles."""
+
+    backend = "can"
+
+    def __init__(self, cfg: BoxConfig, safe_v: float, peer: Peer | None = None) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.safe_v = safe_v
+        self.peer = peer
+        ids = codec.cob_ids(cfg.node_id)
+        self.ids = ids
+        self._bus: can.BusABC | None = None
+        self._fd = cfg.can.fd
+        self._canopen = cfg.cycle == "canopen"
+        self._dac_half = 1 << (cfg.dac.bits - 1)
+        self._dac_shift = 16 - cfg.dac.bits
+        self._adc_half = 1 << (cfg.adc.bits - 1)
+        self._adc_shift = 16 - cfg.adc.bits
+        self._adc_lsb = (cfg.adc.max_v - cfg.adc.min_v) / ((1 << cfg.adc.bits) - 1)
+        self._hb_timeout_ns = int(cfg.heartbeat_timeout_s * 1e9)
+        self.sent = 0
+        self.received = 0
+        self.late = 0
+        self.lost = 0
+        self.bad = 0
+        self.last_heartbeat_ns: int | None = None
+        self.nmt_state: int | None = None
+
+    @property
+    def where(self) -> str:
+        """Node, interface and channel, for messages."""
+        c = self.cfg.can
+        return f"box node {self.cfg.node_id} on {c.interface}:{c.channel}"
+
+    # ------------------------------------------------------------ link
+    def _open_link(self) -> None:
+        if self.cfg.can.filters is None:
+            filters: list[dict[str, Any]] | None = [
+                {"can_id": self.ids.sample, "can_mask": 0x7FF, "extended": False},
+                {"can_id": self.ids.heartbeat, "can_mask": 0x7FF, "extended": False},
+            ]
+        else:
+            filters = [f.as_dict() for f in self.cfg.can.filters] or None
+        self._bus = open_bus(self.cfg, filters)
+        if self.peer is not None:
+            try:
+                self.peer.open()
+            except BaseException:
+                self._bus.shutdown()
+                self._bus = None
+                raise
+
+    def _close_link(self) -> None:
+        try:
+            if self.peer is not None:
+                self.peer.service()   # let the emulator take the safe command
+                self.peer.close()
+        finally:
+            if self._bus is not None:
+                self._bus.shutdown()
+                self._bus = None
+
+    def _configure(self) -> BoxInfo:
+        bus = self._require_bus()
+        self._send(can.Message(arbitration_id=codec.NMT_ID, is_extended_id=False,
+                               data=codec.encode_nmt(codec.NmtCommand.START, self.cfg.node_id)))
+        deadline = time.monotonic() + self.cfg.heartbeat_timeout_s
+        while self.nmt_state != codec.NmtState.OPERATIONAL:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            if self.peer is not None:
+                self.peer.service()
+                msg = bus.recv(0.0)
+                if msg is None:
+                    time.sleep(min(left, 1e-3))
+                    continue
+            else:
+                msg = bus.recv(min(left, _HB_POLL_S))
+                if msg is None:
+                    continue
+            self._dispatch_other(msg)
+        if self.nmt_state is None:
+            self._close_after_failure()
+            raise BoxError(
+                f"{self.cfg.source}: {self.where}: no heartbeat (COB-ID "
+                f"{self.ids.heartbeat:#05x}) within heartbeat_timeout_s = "
+                f"{self.cfg.heartbeat_timeout_s} s: is the box powered and connected, node_id and "
+                "bit rate right (for an emulator process: is `hil emulator --bench FILE` running)?"
+            )
+        if self.nmt_state != codec.NmtState.OPERATIONAL:
+            state = self.nmt_state
+            self._close_after_failure()
+            raise BoxError(f"{self.cfg.source}: {self.where}: reports NMT state {state}, not "
+                           "operational (5), after NMT start")
+        c = self.cfg
+        return BoxInfo(name=self.where, dac_min_v=c.dac.min_v, dac_max_v=c.dac.max_v,
+                       dac_bits=c.dac.bits, adc_min_v=c.adc.min_v, adc_max_v=c.adc.max_v,
+                       adc_bits=c.adc.bits, safe_v=self.safe_v)
+
+    def _close_after_failure(self) -> None:
+        self._open = False
+        self._close_link()
+
+    def _require_bus(self) -> can.BusABC:
+        if self._bus is None:
+            raise BoxError(f"{self.where}: not open")
+        return self._bus
+
+    # ------------------------------------------------------------ frames
+    def _send(self, msg: can.Message) -> None:
+        bus = self._require_bus()
+        try:
+            bus.send(msg)
+        except can.CanError as exc:
+            raise LinkError(f"{self.where}: cannot send {msg.arbitration_id:#05x}: {exc}") from None
+        self.sent += 1
+
+    def _command(self, seq: int, code: int) -> can.Message:
+        fd = self._fd
+        return can.Message(
+            arbitration_id=self.ids.command, is_extended_id=False, is_fd=fd, bitrate_switch=fd,
+            data=codec.COMMAND.pack((code - self._dac_half) << self._dac_shift, seq),
+            check=False,
+        )
+
+    def _sync_frame(self, seq: int) -> can.Message:
+        data = codec.SYNC.pack(codec.sync_counter(seq)) if self.cfg.sync_counter else b""
+        return can.Message(arbitration_id=codec.SYNC_ID, is_extended_id=False, is_fd=self._fd,
+                           bitrate_switch=self._fd, data=data, check=False)
+
+    def _write(self, seq: int, code: int) -> None:
+        self._send(self._command(seq, code))
+
+    def _sync(self, seq: int) -> None:
+        if self._canopen:   # in the compact cycle the command was the SYNC
+            self._send(self._sync_frame(seq))
+
+    def _cycle(self, seq: int, code: int, timeout_s: float) -> Sample | None:
+        bus = self._bus
+        if bus is None:
+            raise BoxError(f"{self.where}: not open")
+        bus.send(self._command(seq, code))
+        if self._canopen:
+            bus.send(self._sync_frame(seq))
+            self.sent += 2
+        else:
+            self.sent += 1
+        return self._read(seq, timeout_s)
+
+    def _read(self, seq: int, timeout_s: float) -> Sample | None:
+        bus = self._bus
+        if bus is None:
+            raise BoxError(f"{self.where}: not open")
+        peer = self.peer
+        sample_id = self.ids.sample
+        deadline = -1.0
+        fast = isinstance(bus, FastVirtualBus)
+        while True:
+            if peer is not None:
+                more = peer.service()
+                msg = bus.recv_nowait() if fast else bus.recv(0.0)  # type: ignore[attr-defined]
+                if msg is None:
+                    if not more:
+                        self.lost += 1
+                        return None
+                    if deadline < 0:
+                        deadline = time.perf_counter() + timeout_s
+                    elif time.perf_counter() > deadline:
+                        self.lost += 1
+                        return None
+                    continue
+            else:
+                if deadline < 0:
+                    deadline = time.perf_counter() + timeout_s
+                    left = timeout_s
+                else:
+                    left = deadline - time.perf_counter()
+                msg = bus.recv(left) if left > 0 else None
+                if msg is None:
+                    self.lost += 1
+                    return None
+            if msg.arbitration_id != sample_id or msg.is_error_frame:
+                self._dispatch_other(msg)
+                continue
+            self.received += 1
+            data = msg.data
+            if len(data) != codec.SAMPLE_DLC:
+                self.bad += 1
+                continue
+            wire, s, status = codec.SAMPLE.unpack(data)
+            d = (seq - s) & 0xFFFF
+            if d == 0:
+                code = (wire >> self._adc_shift) + self._adc_half
+                return Sample(seq, code, self.cfg.adc.min_v + code * self._adc_lsb, status,
+                              time.monotonic_ns())
+            if d < 0x8000:
+                self.late += 1
+            else:
+                self.bad += 1     # answers a sequence number not sent yet
+
+    def _dispatch_other(self, msg: can.Message) -> None:
+        """Frames other than this box's samples: heartbeats, error frames, strays."""
+        if msg.is_error_frame:
+            self.bad += 1
+            return
+        aid = msg.arbitration_id
+        if aid == self.ids.heartbeat:
+            self.received += 1
+            if len(msg.data) != codec.HEARTBEAT_DLC:
+                self.bad += 1
+                return
+            self.nmt_state = msg.data[0]
+            self.last_heartbeat_ns = time.monotonic_ns()
+        elif aid == self.ids.sample:
+            self.received += 1
+            self.late += 1    # a sample outside any read: it answered an older cycle
+
+    # ------------------------------------------------------------ health
+    def _health(self) -> Health:
+        last = self.last_heartbeat_ns
+        alive = last is not None and time.monotonic_ns() - last <= self._hb_timeout_ns
+        return Health(alive=alive, last_heartbeat_ns=last, sent=self.sent, received=self.received,
+                      late=self.late, lost=self.lost, bad=self.bad)
+
+
+def from_bench(bench: Bench) -> Box:
+    """The registry factory of backend ``can``: a CAN box, with the in-process emulator if asked."""
+    from drivers.config import box_config
+
+    cfg = box_config(bench)
+    peer: Peer | None = None
+    if bench.emulator is not None and bench.emulator.get("run", "inprocess") == "inprocess":
+        from drivers.emulator.node import node_for_bench
+
+        peer = node_for_bench(bench, cfg)
+    return CanBox(cfg, bench.limits.safe_v, peer=peer)

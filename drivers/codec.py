@@ -1,0 +1,196 @@
+"""Precompiled ``struct`` codec of the box protocol (the hot path).
+
+The frame layout is defined in ``drivers/box.dbc`` (open it in any CAN tool);
+this module packs and unpacks the same bytes with precompiled
+:class:`struct.Struct` objects, which is several times faster than a generic
+DBC codec. ``tests/test_drivers_codec.py`` checks, on random frames, that this
+codec and :mod:`cantools` reading the DBC agree bit for bit.
+
+COB-IDs (CiA 301 pre-defined connection set) for node ``N``:
+
+=========  ===========  ====  =====================================
+frame      COB-ID       DLC   payload (little-endian)
+=========  ===========  ====  =====================================
+NMT        0x000        2     command u8, node u8
+SYNC       0x080        0/1   optional counter u8 (1..240)
+COMMAND    0x200 + N    4     DAC code i16, sequence u16   (RPDO1)
+SAMPLE     0x180 + N    6     ADC code i16, sequence u16, status u16 (TPDO1)
+HEARTBEAT  0x700 + N    1     NMT state u8
+=========  ===========  ====  =====================================
+
+Converter codes are unsigned (0 .. 2**bits - 1, as :class:`drivers.base.BoxInfo`
+computes them); on the wire they are int16 in offset binary, left-justified as
+CiA 401 does: ``wire = (code - 2**(bits-1)) << (16 - bits)``.
+"""
+
+from __future__ import annotations
+
+import enum
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+from hil.errors import BoxError
+
+#: the DBC file that defines the layout
+DBC_PATH = Path(__file__).with_name("box.dbc")
+
+NMT_ID = 0x000
+SYNC_ID = 0x080
+COMMAND_BASE = 0x200
+SAMPLE_BASE = 0x180
+HEARTBEAT_BASE = 0x700
+
+#: payload lengths, bytes
+NMT_DLC = 2
+SYNC_DLC = 1            # 0 when the SYNC counter is off
+COMMAND_DLC = 4
+SAMPLE_DLC = 6
+HEARTBEAT_DLC = 1
+
+#: precompiled layouts (shared, immutable)
+NMT = struct.Struct("<BB")
+SYNC = struct.Struct("<B")
+COMMAND = struct.Struct("<hH")
+SAMPLE = struct.Struct("<hHH")
+HEARTBEAT = struct.Struct("<B")
+
+#: SYNC counter range of CiA 301
+SYNC_COUNTER_MAX = 240
+
+
+class NmtState(enum.IntEnum):
+    """CANopen NMT states as the heartbeat reports them."""
+
+    BOOT_UP = 0
+    STOPPED = 4
+    OPERATIONAL = 5
+    PRE_OPERATIONAL = 127
+
+
+class NmtCommand(enum.IntEnum):
+    """NMT module-control commands."""
+
+    START = 1
+    STOP = 2
+    ENTER_PRE_OPERATIONAL = 128
+    RESET_NODE = 129
+    RESET_COMMUNICATION = 130
+
+
+class Status(enum.IntFlag):
+    """Status bits of the SAMPLE frame (signal names of the DBC in brackets)."""
+
+    DAC_CLIPPED = 0x01      #: [DacClipped] command outside the DAC codes, clipped
+    ADC_CLIPPED = 0x02      #: [AdcClipped] sensor signal outside the ADC range
+    AMP_SATURATED = 0x04    #: [AmpSaturated] amplifier clipped the command to its limits
+    AMP_SLEW_LIMITED = 0x08  #: [AmpSlewLimited] amplifier slew rate limited the step
+    SENSOR_FROZEN = 0x10    #: [SensorFrozen] sensor repeats a frozen reading
+    STALE_COMMAND = 0x40    #: [StaleCommand] no new command since the previous SYNC
+    NOT_OPERATIONAL = 0x80  #: [NotOperational] node not in NMT operational
+
+
+#: status bits that come from the stage (drivers.emulator.stage.StageStatus, same values);
+#: the node adds the others
+STAGE_STATUS_MASK = 0x1F
+
+
+@dataclass(frozen=True)
+class CobIds:
+    """The COB-IDs of one node."""
+
+    node_id: int
+    nmt: int
+    sync: int
+    command: int
+    sample: int
+    heartbeat: int
+
+
+def cob_ids(node_id: int) -> CobIds:
+    """COB-IDs of node ``node_id`` (1..127)."""
+    if not 1 <= node_id <= 127:
+        raise BoxError(f"CANopen node id must be in 1..127, got {node_id}")
+    return CobIds(node_id, NMT_ID, SYNC_ID, COMMAND_BASE + node_id, SAMPLE_BASE + node_id,
+                  HEARTBEAT_BASE + node_id)
+
+
+def code_to_wire(code: int, bits: int) -> int:
+    """Unsigned converter code -> int16 wire value (offset binary, left-justified)."""
+    return (code - (1 << (bits - 1))) << (16 - bits)
+
+
+def wire_to_code(wire: int, bits: int) -> int:
+    """int16 wire value -> unsigned converter code."""
+    return (wire >> (16 - bits)) + (1 << (bits - 1))
+
+
+def sync_counter(seq: int) -> int:
+    """The CiA 301 SYNC counter (1..240) for sequence number ``seq``."""
+    return seq % SYNC_COUNTER_MAX + 1
+
+
+# ------------------------------------------------------------- frames
+def encode_command(wire_code: int, seq: int) -> bytes:
+    """COMMAND payload."""
+    return COMMAND.pack(wire_code, seq & 0xFFFF)
+
+
+def decode_command(data: bytes | bytearray) -> tuple[int, int]:
+    """COMMAND payload -> (wire code, seq); a wrong length is a :class:`BoxError`."""
+    if len(data) != COMMAND_DLC:
+        raise BoxError(f"COMMAND frame: expected {COMMAND_DLC} data bytes, got {len(data)}")
+    wire, seq = COMMAND.unpack(data)
+    return wire, seq
+
+
+def encode_sample(wire_code: int, seq: int, status: int) -> bytes:
+    """SAMPLE payload."""
+    return SAMPLE.pack(wire_code, seq & 0xFFFF, status & 0xFFFF)
+
+
+def decode_sample(data: bytes | bytearray) -> tuple[int, int, int]:
+    """SAMPLE payload -> (wire code, seq, status); a wrong length is a :class:`BoxError`."""
+    if len(data) != SAMPLE_DLC:
+        raise BoxError(f"SAMPLE frame: expected {SAMPLE_DLC} data bytes, got {len(data)}")
+    wire, seq, status = SAMPLE.unpack(data)
+    return wire, seq, status
+
+
+def encode_sync(counter: int | None) -> bytes:
+    """SYNC payload: empty, or the counter byte."""
+    return b"" if counter is None else SYNC.pack(counter)
+
+
+def decode_sync(data: bytes | bytearray) -> int | None:
+    """SYNC payload -> counter or None."""
+    if len(data) == 0:
+        return None
+    if len(data) != SYNC_DLC:
+        raise BoxError(f"SYNC frame: expected 0 or {SYNC_DLC} data bytes, got {len(data)}")
+    return int(data[0])
+
+
+def encode_heartbeat(state: int) -> bytes:
+    """HEARTBEAT payload."""
+    return HEARTBEAT.pack(state)
+
+
+def decode_heartbeat(data: bytes | bytearray) -> int:
+    """HEARTBEAT payload -> NMT state."""
+    if len(data) != HEARTBEAT_DLC:
+        raise BoxError(f"HEARTBEAT frame: expected {HEARTBEAT_DLC} data byte, got {len(data)}")
+    return int(data[0])
+
+
+def encode_nmt(command: int, node_id: int) -> bytes:
+    """NMT payload."""
+    return NMT.pack(command, node_id)
+
+
+def decode_nmt(data: bytes | bytearray) -> tuple[int, int]:
+    """NMT payload -> (command, node id)."""
+    if len(data) != NMT_DLC:
+        raise BoxError(f"NMT frame: expected {NMT_DLC} data bytes, got {len(data)}")
+    cmd, node = NMT.unpack(data)
+    return cmd, node

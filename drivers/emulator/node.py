@@ -1,0 +1,351 @@
+"""The stage emulator as a CAN node: the box protocol around :class:`StageModel`.
+
+The node speaks what a CiA 401 box speaks (``drivers/box.dbc``): it boots
+(heartbeat state 0), waits pre-operational until NMT start, then on every SYNC
+(``canopen`` cycle: the SYNC frame; ``compact`` cycle: the COMMAND frame) it
+calls ``stage.sample_and_apply(code)`` with the command in force and answers
+a SAMPLE carrying the ADC code, the command's sequence number and the status
+bits. It sends its heartbeat every ``box.heartbeat_period_s``.
+
+The node is clocked by SYNC, not by a clock: in-process it is stepped by the
+driver in the caller's thread (:meth:`EmulatorNode.service`), as a process of
+its own it blocks on the bus (:meth:`EmulatorNode.serve`).
+
+When the bench's bus is simulated but ``box.link.stands_for`` names a physical
+link, the node holds each SAMPLE until the cycle's worst-case wire time (from
+:mod:`drivers.linkbudget`) has passed since the cycle's COMMAND arrived, so the
+loop feels that link's latency. ``box.link.delay_samples`` delays each command
+by that many SYNCs before it reaches the stage.
+
+Fault knobs (``emulator.faults``, with ``enabled: true``) act on SAMPLE frames,
+each drawn from a generator seeded by ``faults.seed``: ``drop_rate`` (not
+sent), ``corrupt_rate`` (sent one byte short: fails to decode),
+``delay_rate`` (sent ``delay_cycles`` SYNCs later), ``reorder_rate`` (sent
+after the next cycle's sample), ``duplicate_rate`` (sent twice);
+``heartbeat_stop_at_cycle`` silences the heartbeat from that SYNC on. The
+sensor freeze is the stage's (it sets ``SENSOR_FROZEN``).
+"""
+
+from __future__ import annotations
+
+import logging
+import random
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import can
+
+from drivers import codec
+from drivers.config import BoxConfig
+from drivers.linkbudget import budget
+from drivers.vbus import FastVirtualBus
+from hil.bench import Bench
+from hil.errors import LinkError
+
+log = logging.getLogger(__name__)
+
+
+class StageLike(Protocol):
+    """What the node needs of the stage physics."""
+
+    def sample_and_apply(self, dac_code: int) -> int:
+        """At a SYNC: the ADC code now, then hold ``dac_code`` for one Ts."""
+        ...
+
+    @property
+    def status(self) -> int:
+        """Status bits of the last SYNC."""
+        ...
+
+    def reset(self) -> None:
+        """Back to the initial state."""
+        ...
+
+
+@dataclass(frozen=True)
+class NodeFaults:
+    """The frame fault knobs the node applies (from ``EmulatorConfig.faults``)."""
+
+    drop_rate: float = 0.0
+    duplicate_rate: float = 0.0
+    delay_rate: float = 0.0
+    delay_cycles: int = 1
+    reorder_rate: float = 0.0
+    corrupt_rate: float = 0.0
+    heartbeat_stop_at_cycle: int | None = None
+    seed: int = 0
+
+    @property
+    def frame_faults(self) -> bool:
+        """Whether any per-frame fault can happen."""
+        return any(r > 0.0 for r in (self.drop_rate, self.duplicate_rate, self.delay_rate,
+                                     self.reorder_rate, self.corrupt_rate))
+
+
+class EmulatorNode:
+    """A box on the CAN bus: protocol, heartbeat and fault knobs around a stage.
+
+    Parameters
+    ----------
+    cfg : BoxConfig
+        The bench's ``box:`` section (node id, cycle, bus, converters, link).
+    stage : StageLike
+        The physics, stepped once per SYNC.
+    faults : NodeFaults
+        Frame fault knobs.
+    initial_code : int
+        DAC code held until the first command arrives.
+    """
+
+    def __init__(self, cfg: BoxConfig, stage: StageLike, faults: NodeFaults | None = None,
+                 initial_code: int = 0) -> None:
+        self.cfg = cfg
+        self.stage = stage
+        self.faults = faults or NodeFaults()
+        self.ids = codec.cob_ids(cfg.node_id)
+        self._bus: can.BusABC | None = None
+        self._fd = cfg.can.fd
+        self._canopen = cfg.cycle == "canopen"
+        self._dac_half = 1 << (cfg.dac.bits - 1)
+        self._dac_shift = 16 - cfg.dac.bits
+        self._adc_half = 1 << (cfg.adc.bits - 1)
+        self._adc_shift = 16 - cfg.adc.bits
+        self._hb_period_ns = int(cfg.heartbeat_period_s * 1e9)
+        wire = budget(cfg, 1.0).cycle_s   # Ts does not change the wire time
+        self.wire_time_ns = round(wire * 1e9)
+        self._initial_code = initial_code
+        self._rng = random.Random(self.faults.seed)
+        self._reset_protocol()
+
+    def _reset_protocol(self) -> None:
+        self.state = codec.NmtState.PRE_OPERATIONAL
+        self.cycles = 0
+        self.bad = 0
+        self._code = self._initial_code
+        self._seq = 0
+        self._fresh = False
+        self._t_cmd_ns = 0
+        self._pipe: deque[int] = deque([self._initial_code] * self.cfg.link.delay_samples)
+        self._due: deque[tuple[int, can.Message]] = deque()       # wire-time queue
+        self._delayed: list[tuple[int, can.Message]] = []          # fault: later cycles
+        self._held: can.Message | None = None                       # fault: reorder
+        self._hb_stopped = False
+        self._next_hb_ns = 0
+
+    # ------------------------------------------------------------ lifecycle
+    def __enter__(self) -> EmulatorNode:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def open(self) -> None:
+        """Join the bus and send the boot-up heartbeat."""
+        if self._bus is not None:
+            return
+        self._bus = _node_bus(self.cfg)
+        self._reset_protocol()
+        self._heartbeat(codec.NmtState.BOOT_UP)
+        self._next_hb_ns = time.monotonic_ns() + self._hb_period_ns
+
+    def close(self) -> None:
+        """Leave the bus. Idempotent."""
+        bus, self._bus = self._bus, None
+        if bus is not None:
+            bus.shutdown()
+
+    # ------------------------------------------------------------ stepping
+    def service(self) -> bool:
+        """Handle every waiting frame, send what is due; True while frames wait for wire time."""
+        bus = self._bus
+        if bus is None:
+            return False
+        now = time.monotonic_ns()
+        if now >= self._next_hb_ns:
+            self._next_hb_ns = now + self._hb_period_ns
+            if not self._hb_stopped:
+                self._heartbeat(self.state)
+        if isinstance(bus, FastVirtualBus):
+            recv = bus.recv_nowait
+            msg = recv()
+            while msg is not None:
+                self._handle(msg, now)
+                msg = recv()
+        else:
+            msg = bus.recv(0.0)
+            while msg is not None:
+                self._handle(msg, now)
+                msg = bus.recv(0.0)
+        due = self._due
+        if due:
+            now = time.monotonic_ns()
+            while due and due[0][0] <= now:
+                bus.send(due.popleft()[1])
+        return bool(due)
+
+    def serve(self, stop: threading.Event) -> None:
+        """Run as a node of its own until ``stop`` is set (blocking on the bus)."""
+        bus = self._bus
+        if bus is None:
+            raise LinkError("emulator node: not open")
+        while not stop.is_set():
+            now = time.monotonic_ns()
+            wake = self._next_hb_ns
+            if self._due:
+                wake = min(wake, self._due[0][0])
+            msg = bus.recv(max(0.0, min((wake - now) * 1e-9, 0.1)))
+            if msg is not None:
+                self._handle(msg, time.monotonic_ns())
+            self.service()
+
+    # ------------------------------------------------------------ protocol
+    def _send(self, msg: can.Message) -> None:
+        if self._bus is not None:
+            self._bus.send(msg)
+
+    def _heartbeat(self, state: int) -> None:
+        self._send(can.Message(arbitration_id=self.ids.heartbeat, is_extended_id=False,
+                               data=codec.encode_heartbeat(state), check=False))
+
+    def _handle(self, msg: can.Message, now_ns: int) -> None:
+        aid = msg.arbitration_id
+        if aid == self.ids.command:
+            if self.state != codec.NmtState.OPERATIONAL:
+                return
+            data = msg.data
+            if len(data) != codec.COMMAND_DLC:
+                self.bad += 1
+                return
+            wire, self._seq = codec.COMMAND.unpack(data)
+            self._code = (wire >> self._dac_shift) + self._dac_half
+            self._fresh = True
+            self._t_cmd_ns = now_ns
+            if not self._canopen:
+                self._on_sync()
+        elif aid == codec.SYNC_ID:
+            if self._canopen and self.state == codec.NmtState.OPERATIONAL:
+                self._on_sync()
+        elif aid == codec.NMT_ID:
+            self._nmt(msg)
+
+    def _nmt(self, msg: can.Message) -> None:
+        if len(msg.data) != codec.NMT_DLC:
+            self.bad += 1
+            return
+        cmd, node = codec.NMT.unpack(msg.data)
+        if node not in (0, self.cfg.node_id):
+            return
+        if cmd == codec.NmtCommand.START:
+            self.state = codec.NmtState.OPERATIONAL
+        elif cmd == codec.NmtCommand.STOP:
+            self.state = codec.NmtState.STOPPED
+        elif cmd == codec.NmtCommand.ENTER_PRE_OPERATIONAL:
+            self.state = codec.NmtState.PRE_OPERATIONAL
+        elif cmd in (codec.NmtCommand.RESET_NODE, codec.NmtCommand.RESET_COMMUNICATION):
+            if cmd == codec.NmtCommand.RESET_NODE:
+                self.stage.reset()
+            self._reset_protocol()
+            self._heartbeat(codec.NmtState.BOOT_UP)
+            return
+        else:
+            self.bad += 1
+            return
+        if not self._hb_stopped:
+            self._heartbeat(self.state)   # state change: tell at once
+
+    def _on_sync(self) -> None:
+        cycle = self.cycles
+        self.cycles = cycle + 1
+        f = self.faults
+        if f.heartbeat_stop_at_cycle is not None and cycle >= f.heartbeat_stop_at_cycle:
+            self._hb_stopped = True
+        if self._delayed:
+            ready = [m for c, m in self._delayed if c <= cycle]
+            self._delayed = [(c, m) for c, m in self._delayed if c > cycle]
+            for m in ready:
+                self._emit(m)
+        code = self._code
+        if self._pipe:
+            self._pipe.append(code)
+            code = self._pipe.popleft()
+        adc = self.stage.sample_and_apply(code)
+        status = self.stage.status & codec.STAGE_STATUS_MASK
+        if self._canopen and not self._fresh:
+            status |= codec.Status.STALE_COMMAND
+        self._fresh = False
+        fd = self._fd
+        msg = can.Message(
+            arbitration_id=self.ids.sample, is_extended_id=False, is_fd=fd, bitrate_switch=fd,
+            data=codec.SAMPLE.pack((adc - self._adc_half) << self._adc_shift, self._seq, status),
+            check=False,
+        )
+        held, self._held = self._held, None
+        if f.frame_faults:
+            self._faulty(msg, cycle)
+        else:
+            self._emit(msg)
+        if held is not None:
+            self._emit(held)
+
+    def _faulty(self, msg: can.Message, cycle: int) -> None:
+        f = self.faults
+        rnd = self._rng.random
+        if f.drop_rate > 0.0 and rnd() < f.drop_rate:
+            return
+        if f.corrupt_rate > 0.0 and rnd() < f.corrupt_rate:
+            msg = can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False,
+                              is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch,
+                              data=bytes(msg.data[:-1]), check=False)
+        if f.delay_rate > 0.0 and rnd() < f.delay_rate:
+            self._delayed.append((cycle + f.delay_cycles, msg))
+            return
+        if f.reorder_rate > 0.0 and rnd() < f.reorder_rate:
+            self._held = msg
+            return
+        self._emit(msg)
+        if f.duplicate_rate > 0.0 and rnd() < f.duplicate_rate:
+            self._emit(msg)
+
+    def _emit(self, msg: can.Message) -> None:
+        if self.wire_time_ns:
+            self._due.append((self._t_cmd_ns + self.wire_time_ns, msg))
+        else:
+            self._send(msg)
+
+
+def _node_bus(cfg: BoxConfig) -> can.BusABC:
+    """The node's own bus on the bench's interface and channel (no host-side filters)."""
+    from drivers.canbox import open_bus
+
+    return open_bus(cfg, [
+        {"can_id": codec.NMT_ID, "can_mask": 0x7FF, "extended": False},
+        {"can_id": codec.SYNC_ID, "can_mask": 0x7FF, "extended": False},
+        {"can_id": codec.COMMAND_BASE + cfg.node_id, "can_mask": 0x7FF, "extended": False},
+    ])
+
+
+def node_for_bench(bench: Bench, cfg: BoxConfig) -> EmulatorNode:
+    """The emulator node of a bench: its ``emulator:`` physics behind its ``box:`` protocol."""
+    from drivers.emulator.config import emulator_config
+    from drivers.emulator.stage import StageModel
+
+    if bench.emulator is None:
+        raise LinkError(f"{bench.source}: this bench names no emulator")
+    ecfg = emulator_config(bench.emulator, bench.source, Path(bench.source).parent)
+    stage = StageModel(ecfg, bench.ts_s)
+    fc = ecfg.faults
+    faults = NodeFaults(
+        drop_rate=fc.drop_rate, duplicate_rate=fc.duplicate_rate, delay_rate=fc.delay_rate,
+        delay_cycles=fc.delay_cycles, reorder_rate=fc.reorder_rate,
+        corrupt_rate=fc.corrupt_rate, heartbeat_stop_at_cycle=fc.heartbeat_stop_at_cycle,
+        seed=fc.seed,
+    ) if fc.enabled else NodeFaults()
+    full = (1 << cfg.dac.bits) - 1
+    span = cfg.dac.max_v - cfg.dac.min_v
+    initial = int(min(max(round((bench.limits.safe_v - cfg.dac.min_v) / span * full), 0), full))
+    return EmulatorNode(cfg, stage, faults, initial_code=initial)
