@@ -1,0 +1,268 @@
+"""Discrete-time prediction: the loop exactly as the bench runs it.
+
+The sampled loop (``docs/design-pi.md``, ``notes/contracts``):
+
+* plant: ZOH discretisation of ``G`` at the bench's ``Ts`` (``scipy.signal.cont2discrete``);
+  ``y_k`` is the sensor sample at SYNC ``k`` (the state *before* that SYNC's command is applied);
+* timing: ``u_k`` is computed from ``y_k`` and applied at SYNC ``k+1`` (one sample of
+  computation delay), plus ``box.link.delay_samples`` whole samples of link delay;
+* DPF: ``u_dpf_k = g (y_k - yd_k)``, ``yd_k = sum_i taps[i] y[k - first - i]`` from
+  :func:`hil.fracdelay.delay_taps` at the bench's ``dpf_interp_order`` (1 = linear
+  interpolation between the two samples around ``tau / Ts``);
+* PI by Tustin: ``I_k = I_{k-1} + ki Ts/2 (e_k + e_{k-1})``, ``u_pi_k = kp e_k + I_k``.
+
+Its closed loop is a linear recurrence ``z_{k+1} = A z_k + B r_k``, ``y_k = C z_k``
+(:func:`closed_loop`); stability is ``max |eig(A)| < 1`` (exact), the step response is the
+recurrence run forward, and the margins are those of the loop gain
+``L(z) = C(z) P(z)``, ``P = Gd / (1 - Gd Fd)``, on ``0 < w <= pi / Ts``
+(:func:`discrete_model`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.signal import cont2discrete
+
+from hil.bench import Bench
+from hil.errors import DesignError
+from hil.fracdelay import DelayTaps, delay_taps
+from hil.locus import CArr, FArr, FreqModel, bandwidth, loop_margins, peak_db, reference_frequency
+from hil.plant import Plant
+from hil.predict_ct import StepFigures, plant_state_space, step_metrics
+
+
+@dataclass(frozen=True)
+class BenchTiming:
+    """What of the bench file the discrete prediction uses."""
+
+    ts_s: float
+    interp_order: int = 1
+    link_delay_samples: int = 0
+
+    @classmethod
+    def from_bench(cls, bench: Bench) -> BenchTiming:
+        """Read ``ts_s``, ``dpf_interp_order`` and ``box.link.delay_samples``."""
+        link = (bench.box or {}).get("link") or {}
+        d = link.get("delay_samples", 0) if isinstance(link, dict) else 0
+        if not isinstance(d, int) or isinstance(d, bool) or d < 0:
+            raise DesignError(
+                f"{bench.source}: key 'box.link.delay_samples': expected an integer >= 0, "
+                f"got {d!r}")
+        return cls(ts_s=bench.ts_s, interp_order=bench.dpf_interp_order, link_delay_samples=d)
+
+
+@dataclass(frozen=True)
+class Zoh:
+    """ZOH discretisation ``x_{k+1} = phi x_k + gamma v_k``, ``y = h x + j v``."""
+
+    phi: NDArray[np.float64]
+    gamma: NDArray[np.float64]
+    h: NDArray[np.float64]
+    j: float
+
+
+def zoh(plant: Plant, ts_s: float) -> Zoh:
+    """The plant's exact ZOH discretisation at ``ts_s`` (controllable canonical realisation)."""
+    a, b, c, d = plant_state_space(plant)
+    phi, gamma, h, jd, _ = cont2discrete((a, b, c, d), ts_s, method="zoh")
+    return Zoh(np.asarray(phi, float), np.asarray(gamma, float).ravel(),
+               np.asarray(h, float).ravel(), float(np.asarray(jd).ravel()[0]))
+
+
+def _taps(g: float, tau_s: float, timing: BenchTiming) -> DelayTaps | None:
+    if g == 0.0:
+        return None
+    return delay_taps(tau_s, timing.ts_s, timing.interp_order)
+
+
+def zoh_response(zd: Zoh, z: CArr) -> CArr:
+    """``H (zI - Phi)^-1 Gamma + J z^-1`` at ``z``: command held from SYNC k to sample at k+1."""
+    n = zd.phi.shape[0]
+    mats = z[:, None, None] * np.eye(n)[None, :, :] - zd.phi[None, :, :]
+    rhs = np.broadcast_to(zd.gamma, (z.size, n))[..., None].astype(complex)
+    xs = np.linalg.solve(mats, rhs)[..., 0]
+    return np.asarray(xs @ zd.h + zd.j / z, dtype=np.complex128)
+
+
+def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
+                   n: int = 4000) -> FreqModel:
+    """The sampled outer loop as a :class:`~hil.locus.FreqModel` on ``(0, pi/Ts]``.
+
+    ``P(z) = Gd / (1 - Gd Fd)`` with ``Gd = z^-(1+d) G_zoh(z)`` and
+    ``Fd = g (1 - sum_i taps[i] z^-(first+i))``; ``I(z) = Ts/2 (z+1)/(z-1)``.
+    """
+    ts = timing.ts_s
+    zd = zoh(plant, ts)
+    taps = _taps(g, tau_s, timing)
+    fir = taps.as_fir() if taps is not None else np.zeros(1)
+    delay = 1 + timing.link_delay_samples
+    w_ny = np.pi / ts
+    w_lo = min(reference_frequency(plant, tau_s) * 1e-4, w_ny * 1e-5)
+    w = np.logspace(np.log10(w_lo), np.log10(w_ny), n)
+
+    def outer(ww: FArr) -> CArr:
+        z = np.exp(1j * np.asarray(ww, float) * ts)
+        gd = zoh_response(zd, z) * z ** (-delay)
+        fd = g * (1.0 - np.polyval(fir[::-1], 1.0 / z)) if taps is not None else 0.0 * z
+        return np.asarray(gd / (1.0 - gd * fd), dtype=np.complex128)
+
+    def integ(ww: FArr) -> CArr:
+        z = np.exp(1j * np.asarray(ww, float) * ts)
+        return np.asarray(ts / 2 * (z + 1) / (z - 1), dtype=np.complex128)
+
+    info = {"plant": plant.name, "g": g, "tau_s": tau_s, "ts_s": ts,
+            "interp_order": timing.interp_order,
+            "link_delay_samples": timing.link_delay_samples,
+            "taps": None if taps is None else {"first": taps.first,
+                                                "taps": [float(x) for x in taps.taps]}}
+    return FreqModel("discrete", outer, integ, w, ts_s=ts, info=info)
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The sampled closed loop ``z_{k+1} = a z_k + b r_k``, ``y_k = c z_k``.
+
+    ``layout`` names the state's blocks.
+    """
+
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]
+    c: NDArray[np.float64]
+    ts_s: float
+    layout: dict[str, slice]
+
+    def eigenvalues(self) -> NDArray[np.complex128]:
+        """Eigenvalues of ``a``, sorted by decreasing modulus."""
+        ev = np.linalg.eigvals(self.a)
+        return np.asarray(ev[np.argsort(-np.abs(ev))], dtype=np.complex128)
+
+    def spectral_radius(self) -> float:
+        """``max |eig(a)|``."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.a))))
+
+    def simulate(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``y_k`` for the reference sequence ``r`` from rest."""
+        z = np.zeros(self.a.shape[0])
+        y = np.empty(r.size)
+        a, b, c = self.a, self.b, self.c
+        for k in range(r.size):
+            y[k] = c @ z
+            z = a @ z + b * r[k]
+        return y
+
+
+def closed_loop(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
+                timing: BenchTiming) -> ClosedLoop:
+    """Build the sampled closed loop's state matrices (see the module notes).
+
+    State: plant ``x_k`` (n), commands ``u_{k-1} .. u_{k-1-d(-1)}``, outputs
+    ``y_{k-1} .. y_{k-M}`` for the DPF's taps, the Tustin integrator ``I_{k-1}``
+    and ``e_{k-1}``.
+    """
+    ts = timing.ts_s
+    zd = zoh(plant, ts)
+    n = zd.phi.shape[0]
+    d = timing.link_delay_samples
+    extra = 1 if zd.j != 0.0 else 0  # biproper: y_k sees the command held before SYNC k
+    nu = d + 1 + extra
+    taps = _taps(g, tau_s, timing)
+    fir = taps.as_fir() if taps is not None else np.zeros(1)
+    ny = max(fir.size - 1, 0)
+    ix, iu = slice(0, n), slice(n, n + nu)
+    iy = slice(n + nu, n + nu + ny)
+    i_int, i_e = n + nu + ny, n + nu + ny + 1
+    size = i_e + 1
+    # rows of the step's quantities as linear forms over the state (and r)
+    y_row = np.zeros(size)
+    y_row[ix] = zd.h
+    if extra:
+        y_row[n + d + 1] = zd.j
+
+    def y_back(j: int) -> NDArray[np.float64]:
+        if j == 0:
+            return y_row
+        row = np.zeros(size)
+        row[n + nu + j - 1] = 1.0
+        return row
+
+    yd_row = sum((fir[j] * y_back(j) for j in range(fir.size)), np.zeros(size))
+    e_row, e_r = -y_row, 1.0
+    i_row = np.zeros(size)
+    i_row[i_int] = 1.0
+    i_row = i_row + ki * ts / 2 * e_row
+    i_row[i_e] += ki * ts / 2
+    i_r = ki * ts / 2 * e_r
+    u_row = kp * e_row + i_row + g * (y_row - yd_row)
+    u_r = kp * e_r + i_r
+    a = np.zeros((size, size))
+    b = np.zeros(size)
+    a[ix, ix] = zd.phi
+    a[ix, n + d] += zd.gamma
+    a[n] = u_row
+    b[n] = u_r
+    for j in range(1, nu):
+        a[n + j, n + j - 1] = 1.0
+    if ny:
+        a[n + nu] = y_row
+        for j in range(1, ny):
+            a[n + nu + j, n + nu + j - 1] = 1.0
+    a[i_int] = i_row
+    b[i_int] = i_r
+    a[i_e] = e_row
+    b[i_e] = e_r
+    layout = {"x": ix, "u": iu, "y": iy, "integrator": slice(i_int, i_int + 1),
+              "e": slice(i_e, i_e + 1)}
+    return ClosedLoop(a=a, b=b, c=y_row, ts_s=ts, layout=layout)
+
+
+def step_response(cl: ClosedLoop, max_steps: int = 400_000) -> tuple[FArr, FArr]:
+    """Unit step of ``r`` at SYNC 0: ``(t_k, y_k)``, long enough for the slowest mode to fade.
+
+    The length is ``ln(1e-5) / ln(rho)`` samples (``rho`` the spectral radius),
+    clamped to [400, ``max_steps``].
+    """
+    rho = cl.spectral_radius()
+    if rho >= 1.0:
+        k = 400
+    else:
+        k = int(np.clip(np.log(1e-5) / np.log(max(rho, 1e-12)), 400, max_steps))
+    y = cl.simulate(np.ones(k))
+    return np.asarray(np.arange(k) * cl.ts_s, dtype=float), y
+
+
+def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
+                     timing: BenchTiming) -> dict[str, Any]:
+    """The nine predicted figures of the sampled loop.
+
+    Returns
+    -------
+    dict
+        ``bandwidth_hz`` (-3 dB of ``|T(e^{j w Ts})|``; Nyquist if never below),
+        ``peak_db``, ``gm_db``, ``pm_deg`` (of the discrete loop gain), ``rise_s``,
+        ``settling_s``, ``overshoot_pct`` (from the simulated recurrence; None when
+        unstable), ``stable`` (``max |eig| < 1``) and ``spectral_abscissa``
+        (``ln max |eig| / Ts``, 1/s, the continuous-equivalent decay rate).
+    """
+    model = discrete_model(plant, g, tau_s, timing)
+    cl = closed_loop(plant, g, tau_s, kp, ki, timing)
+    rho = cl.spectral_radius()
+    stable = rho < 1.0
+    m = loop_margins(model, kp, ki)
+    out: dict[str, Any] = {
+        "bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
+        "peak_db": peak_db(model, kp, ki),
+        "gm_db": m.gm_db,
+        "pm_deg": m.pm_deg,
+    }
+    steps: StepFigures | None = None
+    if stable:
+        t, y = step_response(cl)
+        steps = step_metrics(t, y, 1.0 if ki != 0 else float(y[-1]))
+    out.update(StepFigures.as_dict(steps))
+    out["stable"] = bool(stable)
+    out["spectral_abscissa"] = float(np.log(max(rho, 1e-300)) / timing.ts_s)
+    return out
