@@ -68,3 +68,31 @@ def pack_loop(
 def unpack_loop(payloads: bytes) -> np.ndarray:
     """Concatenated ``/loop`` payloads -> structured array with the fields above."""
     return np.frombuffer(payloads, dtype=LOOP_DTYPE)
+
+
+# ---------------------------------------------------------------- /timing (real-time runs)
+#: (name, ros2 type, numpy dtype, meaning with units)
+TIMING_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    ("k", "uint64", "<u8", "step index"),
+    ("t_start_ns", "int64", "<i8", "step start, monotonic ns since the run's first step"),
+    ("compute_ns", "int64", "<i8", "time from step start to command sent, ns"),
+    ("lateness_ns", "int64", "<i8", "step start minus its deadline k*Ts, ns"),
+    ("overruns", "uint64", "<u8", "overruns so far (cumulative)"),
+)
+
+TIMING_SCHEMA_NAME = "hil_msgs/msg/Timing"
+TIMING_TOPIC = "/timing"
+TIMING_SCHEMA_TEXT = "\n".join(f"{t} {n}  # {doc}" for n, t, _, doc in TIMING_FIELDS) + "\n"
+TIMING_STRUCT = struct.Struct("<4s" + "".join(_FMT[t] for _, t, _, _ in TIMING_FIELDS))
+TIMING_DTYPE = np.dtype([("_hdr", "V4")] + [(n, dt) for n, _, dt, _ in TIMING_FIELDS])
+assert TIMING_DTYPE.itemsize == TIMING_STRUCT.size
+
+
+def pack_timing(k: int, t_start_ns: int, compute_ns: int, lateness_ns: int, overruns: int) -> bytes:
+    """One ``/timing`` message payload."""
+    return TIMING_STRUCT.pack(_CDR_HEADER, k, t_start_ns, compute_ns, lateness_ns, overruns)
+
+
+def unpack_timing(payloads: bytes) -> np.ndarray:
+    """Concatenated ``/timing`` payloads -> structured array with the fields above."""
+    return np.frombuffer(payloads, dtype=TIMING_DTYPE)

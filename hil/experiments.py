@@ -1,0 +1,172 @@
+"""Named experiments: a reference generator, its parameters and its time layout.
+
+``make(name, params)`` returns an :class:`Experiment` whose ``params`` dict is
+complete (defaults filled in) and JSON-able; it is what the run log stores as
+``hil.run.params``. Time layout of every experiment::
+
+    0 .. ramp_s            raised-cosine ramp from the start position to offset_um
+    ramp_s .. t_start_s    settle at the offset (triangles: run settle_cycles periods)
+    t_start_s .. +duration_s   the measured window
+
+Names (paper section IV in brackets): ``bandwidth`` (white noise, Fig. 9),
+``step`` (1.5 um step, Fig. 10), ``triangle`` (Table I, Figs. 11-12),
+``hysteresis`` (a wide triangle over the travel, Table II), ``sine``,
+``chirp``, ``hold`` (stay at the offset).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hil import references as refs
+from hil.errors import ConfigError
+
+#: common keys and their defaults
+_COMMON: dict[str, Any] = {"offset_um": 20.0, "ramp_s": 0.02, "settle_s": 0.02}
+
+#: name -> (kind, defaults of the kind's own keys)
+EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "bandwidth": ("noise", {"duration_s": 2.0, "band_hz": [1.0, 5000.0], "rms_um": 0.2,
+                            "seed": 1}),
+    "step": ("step", {"duration_s": 0.025, "step_um": 1.5, "pre_s": 0.002}),
+    "triangle": ("triangle", {"freq_hz": 10.0, "pp_um": 10.0, "cycles": 2,
+                              "settle_cycles": 1}),
+    "hysteresis": ("triangle", {"freq_hz": 100.0, "pp_um": 40.0, "offset_um": 25.0,
+                                "cycles": 5, "settle_cycles": 2}),
+    "sine": ("sine", {"duration_s": 0.1, "freq_hz": 100.0, "amp_um": 2.0}),
+    "chirp": ("chirp", {"duration_s": 1.0, "f0_hz": 1.0, "f1_hz": 2000.0, "amp_um": 0.5}),
+    "hold": ("hold", {"duration_s": 0.1}),
+}
+
+_KIND_KEYS: dict[str, tuple[str, ...]] = {
+    "noise": ("duration_s", "band_hz", "rms_um", "seed"),
+    "step": ("duration_s", "step_um", "pre_s"),
+    "triangle": ("duration_s", "freq_hz", "pp_um", "cycles", "settle_cycles"),
+    "sine": ("duration_s", "freq_hz", "amp_um"),
+    "chirp": ("duration_s", "f0_hz", "f1_hz", "amp_um"),
+    "hold": ("duration_s",),
+}
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A resolved experiment; ``params`` holds every key (see the module docstring)."""
+
+    name: str
+    params: dict[str, Any]
+
+    @property
+    def kind(self) -> str:
+        """One of triangle, step, noise, sine, chirp, hold."""
+        return str(self.params["kind"])
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the measured window, s."""
+        return float(self.params["duration_s"])
+
+    @property
+    def t_start_s(self) -> float:
+        """Start of the measured window, s."""
+        return float(self.params["t_start_s"])
+
+    @property
+    def total_s(self) -> float:
+        """Whole run, pre-roll included, s."""
+        return self.t_start_s + self.duration_s
+
+    def steps(self, ts_s: float) -> int:
+        """Number of loop steps at sample period ``ts_s``."""
+        return round(self.total_s / ts_s)
+
+    def reference(self, ts_s: float, start_um: float = 0.0) -> np.ndarray:
+        """The whole reference in um, one sample per step, from ``start_um``."""
+        p = self.params
+        n = self.steps(ts_s)
+        t = np.arange(n, dtype=np.float64) * ts_s
+        off = float(p["offset_um"])
+        n_ramp = round(float(p["ramp_s"]) / ts_s)
+        r = refs.preroll(n, start_um, off, n_ramp)
+        kind = self.kind
+        if kind == "triangle":
+            t0 = float(p["ramp_s"]) + float(p["settle_s"])
+            i0 = round(t0 / ts_s)
+            r[i0:] = refs.triangle(t[i0:] - t0, p["freq_hz"], p["pp_um"], off)
+        elif kind == "step":
+            r[t >= float(p["t_step_s"]) - 0.5 * ts_s] += float(p["step_um"])
+        else:
+            i0 = round(self.t_start_s / ts_s)
+            tw = t[i0:] - self.t_start_s
+            if kind == "noise":
+                r[i0:] = refs.noise(n - i0, ts_s, tuple(p["band_hz"]), p["rms_um"],
+                                    int(p["seed"]), off)
+            elif kind == "sine":
+                r[i0:] = refs.sine(tw, p["freq_hz"], p["amp_um"], off)
+            elif kind == "chirp":
+                r[i0:] = refs.chirp(tw, p["f0_hz"], p["f1_hz"], self.duration_s,
+                                    p["amp_um"], off)
+        return r
+
+
+def _num(name: str, key: str, v: Any, positive: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ConfigError(f"experiment {name}: key '{key}': expected a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise ConfigError(f"experiment {name}: key '{key}': expected a number > 0, got {v!r}")
+    return float(v)
+
+
+def make(name: str, params: dict[str, Any] | None = None) -> Experiment:
+    """A named experiment with ``params`` overriding its defaults (``None`` values ignored)."""
+    if name not in EXPERIMENTS:
+        raise ConfigError(f"experiment {name!r}: expected one of {', '.join(EXPERIMENTS)}")
+    kind, defaults = EXPERIMENTS[name]
+    allowed = set(_COMMON) | set(_KIND_KEYS[kind])
+    given = {k: v for k, v in (params or {}).items() if v is not None}
+    unknown = sorted(set(given) - allowed - {"kind"})
+    if unknown:
+        raise ConfigError(
+            f"experiment {name}: unknown key(s) {', '.join(unknown)}; "
+            f"expected some of {', '.join(sorted(allowed))}"
+        )
+    if "kind" in given and given["kind"] != kind:
+        raise ConfigError(
+            f"experiment {name}: key 'kind': expected {kind!r}, got {given['kind']!r}")
+    p: dict[str, Any] = {"kind": kind, **_COMMON, **defaults, **given}
+    for key in ("offset_um", "ramp_s", "settle_s"):
+        p[key] = _num(name, key, p[key])
+    if p["ramp_s"] < 0 or p["settle_s"] < 0:
+        raise ConfigError(f"experiment {name}: keys 'ramp_s', 'settle_s': expected >= 0")
+    pre = p["ramp_s"] + p["settle_s"]
+    if kind == "triangle":
+        f = _num(name, "freq_hz", p["freq_hz"], positive=True)
+        p["freq_hz"], p["pp_um"] = f, _num(name, "pp_um", p["pp_um"])
+        if "duration_s" in given:
+            p["cycles"] = max(1, round(_num(name, "duration_s", given["duration_s"]) * f))
+        for key in ("cycles", "settle_cycles"):
+            if isinstance(p[key], bool) or not isinstance(p[key], int) or p[key] < 0:
+                raise ConfigError(f"experiment {name}: key '{key}': expected an integer >= 0")
+        if p["cycles"] < 1:
+            raise ConfigError(f"experiment {name}: key 'cycles': expected an integer >= 1")
+        p["duration_s"] = p["cycles"] / f
+        p["t_start_s"] = pre + p["settle_cycles"] / f
+    else:
+        p["duration_s"] = _num(name, "duration_s", p["duration_s"], positive=True)
+        p["t_start_s"] = pre
+        for key in ("step_um", "pre_s", "rms_um", "amp_um", "freq_hz", "f0_hz", "f1_hz"):
+            if key in p:
+                p[key] = _num(name, key, p[key], positive=key.endswith("_hz"))
+        if kind == "step":
+            p["t_step_s"] = pre + p["pre_s"]
+        if kind == "noise":
+            band = p["band_hz"]
+            if not (isinstance(band, list | tuple) and len(band) == 2):
+                raise ConfigError(f"experiment {name}: key 'band_hz': expected [lo, hi] in Hz")
+            p["band_hz"] = [_num(name, "band_hz", b) for b in band]
+            if isinstance(p["seed"], bool) or not isinstance(p["seed"], int):
+                raise ConfigError(f"experiment {name}: key 'seed': expected an integer")
+    return Experiment(name=name, params=p)

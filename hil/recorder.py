@@ -1,0 +1,439 @@
+"""The run recorder: one MCAP file per run, written without stalling the loop.
+
+Layout (the cross-team contract): ``/loop`` (``hil_msgs/msg/Loop``, ros2msg
+schema, CDR messages: Foxglove decodes and plots CDR natively, and a fixed
+struct layout packs in one call and reads back with one ``numpy.frombuffer``),
+``/timing`` (``hil_msgs/msg/Timing``, real-time runs), ``/events``
+(``foxglove.Log``, JSON), metadata ``hil.run`` and ``hil.result``, and
+attachments.
+
+How it keeps up at 20 kHz. The mcap library's ``Writer.add_message`` costs
+about 5 us a message in Python, a tenth of the step. Here the loop thread
+packs the whole MCAP Message record (record header + CDR payload) with one
+precompiled :class:`struct.Struct` into a Python list (about 0.5 us); every
+``chunk_steps`` messages the list goes, as one item, through a bounded queue
+to a writer thread that joins, compresses (lz4, in C, outside the GIL),
+builds the Chunk, its MessageIndex (vectorised: fixed-size records) and
+writes them with one ``write``. Nothing on the loop thread blocks: if the
+queue is full the batch waits in a local backlog and goes with the next one
+(``backlog_max`` reports the worst case); no message is ever dropped.
+
+Crash safety. The header, schemas and channels are written when the file
+opens; every chunk goes to the OS as soon as it is built (no Python-level
+buffering). A process killed with SIGKILL leaves a file whose complete
+chunks are all readable (``read_messages`` below, or
+``mcap.reader.NonSeekingReader``, which stops with an error at the torn end);
+the summary and footer are written by :meth:`Recorder.close` on every normal
+or handled stop.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import struct
+import threading
+import zlib
+from collections import defaultdict
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any, BinaryIO
+
+import numpy as np
+from mcap.data_stream import RecordBuilder
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import NonSeekingReader
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+from hil import __version__
+from hil.errors import LogError
+from hil.loopschema import (
+    LOOP_SCHEMA_NAME,
+    LOOP_SCHEMA_TEXT,
+    LOOP_STRUCT,
+    LOOP_TOPIC,
+    TIMING_SCHEMA_NAME,
+    TIMING_SCHEMA_TEXT,
+    TIMING_STRUCT,
+    TIMING_TOPIC,
+)
+
+try:  # lz4 is what the mcap package itself uses when it is installed
+    import lz4.frame as _lz4  # type: ignore[import-untyped]
+except ImportError:  # pragma: no cover
+    _lz4 = None
+
+MAGIC = b"\x89MCAP0\r\n"
+EVENTS_TOPIC = "/events"
+_LOG_SCHEMA = {
+    "title": "foxglove.Log", "type": "object",
+    "properties": {
+        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"},
+                                                        "nsec": {"type": "integer"}}},
+        "level": {"type": "integer", "description": "1 DEBUG 2 INFO 3 WARNING 4 ERROR 5 FATAL"},
+        "message": {"type": "string"}, "name": {"type": "string"},
+        "file": {"type": "string"}, "line": {"type": "integer"},
+    },
+}
+#: foxglove.Log levels
+DEBUG, INFO, WARNING, ERROR, FATAL = 1, 2, 3, 4, 5
+
+# Message record: opcode u8, length u64, channel u16, sequence u32, log_time u64, publish u64
+_MSG_HDR = "<BQHIQQ"
+_MSG_HDR_SIZE = struct.calcsize(_MSG_HDR)
+_LOOP_REC = struct.Struct(_MSG_HDR + LOOP_STRUCT.format[1:])
+_TIMING_REC = struct.Struct(_MSG_HDR + TIMING_STRUCT.format[1:])
+_CDR = b"\x00\x01\x00\x00"
+LOOP_CH, TIMING_CH, EVENTS_CH = 1, 2, 3
+
+
+@dataclass
+class _Stats:
+    counts: dict[int, int] = field(default_factory=lambda: defaultdict(int))
+    start: int = 0
+    end: int = 0
+    chunks: int = 0
+    metadata: int = 0
+    attachments: int = 0
+
+
+class Recorder:
+    """Context manager writing one run's MCAP file (see the module docstring).
+
+    Parameters
+    ----------
+    path : Path
+        File to create (its folder is created).
+    start_unix_ns : int
+        Wall-clock time of step 0; ``/loop`` log_time = start + k*Ts.
+    ts_ns : int
+        Step, ns.
+    chunk_steps : int
+        Messages per chunk and channel (1000 = 50 ms at 20 kHz: what a SIGKILL may lose).
+    queue_chunks : int
+        Bound of the queue to the writer thread.
+    threaded : bool
+        False writes each chunk inline on the caller's thread (for comparison).
+    """
+
+    def __init__(self, path: Path, start_unix_ns: int, ts_ns: int, chunk_steps: int = 1000,
+                 queue_chunks: int = 64, threaded: bool = True) -> None:
+        self.path = Path(path)
+        self.start_unix_ns = int(start_unix_ns)
+        self.ts_ns = int(ts_ns)
+        self.chunk_steps = int(chunk_steps)
+        self.threaded = threaded
+        self.backlog_max = 0           #: most batches ever waiting on the loop side
+        self.messages = 0              #: messages handed to the writer
+        self._loop: list[bytes] = []
+        self._timing: list[bytes] = []
+        self._backlog: list[tuple[Any, ...]] = []
+        self._q: queue.Queue[tuple[Any, ...] | None] = queue.Queue(maxsize=queue_chunks)
+        self._thread: threading.Thread | None = None
+        self._f: BinaryIO | None = None
+        self._error: BaseException | None = None
+        self._stats = _Stats()
+        self._chunk_index: list[ChunkIndex] = []
+        self._meta_index: list[MetadataIndex] = []
+        self._att_index: list[AttachmentIndex] = []
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._pos = 0
+        self._closed = False
+
+    # ------------------------------------------------------------ lifecycle
+    def __enter__(self) -> Recorder:
+        self.open()
+        return self
+
+    def __exit__(self, et: type[BaseException] | None, ev: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def open(self) -> None:
+        """Create the file, write header, schemas and channels, start the writer."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path.exists():
+            raise LogError(f"{self.path}: log file exists; refusing to overwrite it")
+        self._f = open(self.path, "wb", buffering=0)
+        b = RecordBuilder()
+        Header(profile="ros2", library=f"piezo-hil/{__version__}").write(b)
+        self._schemas = [
+            Schema(id=1, name=LOOP_SCHEMA_NAME, encoding="ros2msg",
+                   data=LOOP_SCHEMA_TEXT.encode()),
+            Schema(id=2, name=TIMING_SCHEMA_NAME, encoding="ros2msg",
+                   data=TIMING_SCHEMA_TEXT.encode()),
+            Schema(id=3, name="foxglove.Log", encoding="jsonschema",
+                   data=json.dumps(_LOG_SCHEMA).encode()),
+        ]
+        self._channels = [
+            Channel(id=LOOP_CH, topic=LOOP_TOPIC, message_encoding="cdr", schema_id=1,
+                    metadata={}),
+            Channel(id=TIMING_CH, topic=TIMING_TOPIC, message_encoding="cdr", schema_id=2,
+                    metadata={}),
+            Channel(id=EVENTS_CH, topic=EVENTS_TOPIC, message_encoding="json", schema_id=3,
+                    metadata={}),
+        ]
+        for r in (*self._schemas, *self._channels):
+            r.write(b)
+        self._write(MAGIC + b.end())
+        if self.threaded:
+            self._thread = threading.Thread(target=self._run, name="hil-recorder", daemon=True)
+            self._thread.start()
+
+    def close(self) -> None:
+        """Flush every pending message, write the summary and footer. Idempotent."""
+        if self._closed or self._f is None:
+            return
+        self._closed = True
+        self._flush_loop()
+        self._flush_timing()
+        self._submit(None)
+        if self._thread is not None:
+            self._thread.join()
+        try:
+            self._finish()
+        finally:
+            self._f.close()
+        if self._error is not None:
+            raise LogError(f"{self.path}: the recorder failed: {self._error}") from self._error
+
+    # ------------------------------------------------------------ hot path
+    def loop(self, k: int, r: float, y: float, e: float, u_pi: float, u_dpf: float,
+             u: float, r_um: float, y_um: float, flags: int, box_status: int) -> None:
+        """One ``/loop`` message for step ``k`` (times from k and Ts)."""
+        t = k * self.ts_ns
+        lt = self.start_unix_ns + t
+        buf = self._loop
+        buf.append(_LOOP_REC.pack(5, _LOOP_REC.size - 9, LOOP_CH, k & 0xFFFFFFFF, lt, lt,
+                                  _CDR, k, t, r, y, e, u_pi, u_dpf, u, r_um, y_um, flags,
+                                  box_status))
+        if len(buf) >= self.chunk_steps:
+            self._flush_loop()
+
+    def timing(self, k: int, t_start_ns: int, compute_ns: int, lateness_ns: int,
+               overruns: int) -> None:
+        """One ``/timing`` message for step ``k``."""
+        lt = self.start_unix_ns + k * self.ts_ns
+        buf = self._timing
+        buf.append(_TIMING_REC.pack(5, _TIMING_REC.size - 9, TIMING_CH, k & 0xFFFFFFFF, lt,
+                                    lt, _CDR, k, t_start_ns, compute_ns, lateness_ns, overruns))
+        if len(buf) >= self.chunk_steps:
+            self._flush_timing()
+
+    # ------------------------------------------------------------ rare records
+    def event(self, level: int, message: str, k: int | None = None,
+              name: str = "hil.executive") -> None:
+        """A ``foxglove.Log`` on ``/events`` at step ``k`` (None: at the first step)."""
+        lt = self.start_unix_ns + (0 if k is None else k) * self.ts_ns
+        data = json.dumps({"timestamp": {"sec": lt // 1_000_000_000,
+                                         "nsec": lt % 1_000_000_000},
+                           "level": int(level), "message": message, "name": name}).encode()
+        rec = struct.pack(_MSG_HDR, 5, _MSG_HDR_SIZE - 9 + len(data), EVENTS_CH, 0, lt, lt)
+        self._flush_loop()               # keep the file's order close to the loop's
+        self._submit(("chunk", EVENTS_CH, [rec + data], 0))
+
+    def metadata(self, name: str, data: dict[str, str]) -> None:
+        """A Metadata record (all values strings)."""
+        self._submit(("metadata", name, {str(k): str(v) for k, v in data.items()}))
+
+    def attachment(self, name: str, media_type: str, data: bytes) -> None:
+        """An Attachment record."""
+        self._submit(("attachment", name, media_type, bytes(data)))
+
+    # ------------------------------------------------------------ internals
+    def _flush_loop(self) -> None:
+        if self._loop:
+            batch, self._loop = self._loop, []
+            self._submit(("chunk", LOOP_CH, batch, _LOOP_REC.size))
+
+    def _flush_timing(self) -> None:
+        if self._timing:
+            batch, self._timing = self._timing, []
+            self._submit(("chunk", TIMING_CH, batch, _TIMING_REC.size))
+
+    def _submit(self, item: tuple[Any, ...] | None) -> None:
+        if item is not None and item[0] == "chunk":
+            self.messages += len(item[2])
+        if not self.threaded:
+            if item is not None:
+                self._handle(item)
+            return
+        if item is None:               # closing: wait for room, order kept
+            for it in self._backlog:
+                self._q.put(it)
+            self._backlog.clear()
+            self._q.put(None)
+            return
+        self._backlog.append(item)
+        while self._backlog:
+            try:
+                self._q.put_nowait(self._backlog[0])
+            except queue.Full:
+                self.backlog_max = max(self.backlog_max, len(self._backlog))
+                return
+            self._backlog.pop(0)
+
+    def _run(self) -> None:
+        while True:
+            item = self._q.get()
+            if item is None:
+                return
+            if self._error is None:
+                try:
+                    self._handle(item)
+                except BaseException as exc:  # reported by close(); the loop must go on
+                    self._error = exc
+
+    def _write(self, data: bytes) -> None:
+        assert self._f is not None
+        view = memoryview(data)
+        while view:
+            n = self._f.write(view)
+            view = view[n:] if n else view
+        self._pos += len(data)
+
+    def _handle(self, item: tuple[Any, ...]) -> None:
+        kind = item[0]
+        if kind == "chunk":
+            self._write_chunk(item[1], item[2], item[3])
+        elif kind == "metadata":
+            b = RecordBuilder()
+            Metadata(name=item[1], metadata=item[2]).write(b)
+            data = b.end()
+            self._meta_index.append(MetadataIndex(offset=self._pos, length=len(data),
+                                                  name=item[1]))
+            self._stats.metadata += 1
+            self._write(data)
+        elif kind == "attachment":
+            b = RecordBuilder()
+            att = Attachment(create_time=self.start_unix_ns, log_time=self.start_unix_ns,
+                             name=item[1], media_type=item[2], data=item[3])
+            att.write(b)
+            data = b.end()
+            self._att_index.append(AttachmentIndex(
+                offset=self._pos, length=len(data), create_time=att.create_time,
+                log_time=att.log_time, data_size=len(att.data), name=att.name,
+                media_type=att.media_type))
+            self._stats.attachments += 1
+            self._write(data)
+
+    def _write_chunk(self, channel: int, recs: list[bytes], rec_size: int) -> None:
+        data = b"".join(recs)
+        n = len(recs)
+        if rec_size:      # fixed-size records: offsets and times without a Python loop
+            arr = np.frombuffer(data, dtype=np.uint8).reshape(n, rec_size)
+            times = arr[:, 15:23].copy().view("<u8").ravel()
+            offsets = np.arange(n, dtype="<u8") * np.uint64(rec_size)
+        else:
+            times = np.empty(n, dtype="<u8")
+            offsets = np.empty(n, dtype="<u8")
+            pos = 0
+            for i, r in enumerate(recs):
+                times[i] = struct.unpack_from("<Q", r, 15)[0]
+                offsets[i] = pos
+                pos += len(r)
+        t0, t1 = int(times.min()), int(times.max())
+        comp = _lz4.compress(data) if _lz4 is not None else data
+        cname = "lz4" if _lz4 is not None else ""
+        b = RecordBuilder()
+        Chunk(compression=cname, data=comp, message_start_time=t0, message_end_time=t1,
+              uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)).write(b)
+        chunk_bytes = b.end()
+        pairs = np.empty((n, 2), dtype="<u8")
+        pairs[:, 0] = times
+        pairs[:, 1] = offsets
+        body = pairs.tobytes()
+        index = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), channel,
+                            len(body)) + body
+        start = self._pos
+        self._chunk_index.append(ChunkIndex(
+            message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
+            chunk_length=len(chunk_bytes), message_index_offsets={channel: start + len(
+                chunk_bytes)}, message_index_length=len(index), compression=cname,
+            compressed_size=len(comp), uncompressed_size=len(data)))
+        st = self._stats
+        if st.chunks == 0 or t0 < st.start:
+            st.start = t0
+        st.end = max(st.end, t1)
+        st.chunks += 1
+        st.counts[channel] += n
+        self._write(chunk_bytes + index)
+
+    def _finish(self) -> None:
+        b = RecordBuilder()
+        DataEnd(data_section_crc=0).write(b)
+        self._write(b.end())
+        summary_start = self._pos
+        sb = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+
+        def group(op: Opcode, records: list[Any]) -> None:
+            if not records:
+                return
+            g0 = sb.count
+            for r in records:
+                r.write(sb)
+            offsets.append(SummaryOffset(group_opcode=op, group_start=summary_start + g0,
+                                         group_length=sb.count - g0))
+
+        st = self._stats
+        stats = Statistics(
+            message_count=sum(st.counts.values()), schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=st.attachments,
+            metadata_count=st.metadata, chunk_count=st.chunks, message_start_time=st.start,
+            message_end_time=st.end, channel_message_counts=dict(st.counts))
+        group(Opcode.SCHEMA, self._schemas)
+        group(Opcode.CHANNEL, self._channels)
+        group(Opcode.STATISTICS, [stats])
+        group(Opcode.CHUNK_INDEX, self._chunk_index)
+        group(Opcode.ATTACHMENT_INDEX, self._att_index)
+        group(Opcode.METADATA_INDEX, self._meta_index)
+        offset_start = summary_start + sb.count
+        for o in offsets:
+            o.write(sb)
+        summary = sb.end()
+        fb = RecordBuilder()
+        Footer(summary_start=summary_start, summary_offset_start=offset_start,
+               summary_crc=0).write(fb)
+        self._write(summary + fb.end() + MAGIC)
+        os.fsync(self._f.fileno()) if self._f is not None else None
+
+
+def read_messages(path: Path, topic: str | None = None
+                  ) -> Iterator[tuple[str, Message]]:
+    """Every message of a log in file order, including a torn file's complete chunks.
+
+    A finished file reads like any MCAP file; a file whose writer was killed
+    yields everything up to its last complete chunk and then stops.
+    """
+    with open(path, "rb") as f:
+        reader = NonSeekingReader(f)
+        it = reader.iter_messages(topics=[topic] if topic else None, log_time_order=False)
+        while True:
+            try:
+                _, ch, msg = next(it)
+            except StopIteration:
+                return
+            except (McapError, EOFError, struct.error, ValueError, RuntimeError):
+                return           # the torn end of a killed run
+            yield ch.topic, msg
