@@ -63,9 +63,10 @@ def zoh_matrices(
     D : float
     """
     a, b, c, d = sig.tf2ss(np.trim_zeros(plant.num, "f"), plant.den)
-    ab, t = la.matrix_balance(a, permute=False)
-    bb = la.solve(t, b)
-    cb = c @ t
+    ab, t = la.matrix_balance(a, permute=False)   # t is diagonal (powers of 2)
+    scale = np.diag(t)
+    bb = b / scale[:, None]
+    cb = c * scale[None, :]
     n = ab.shape[0]
     m = np.zeros((n + 1, n + 1))
     m[:n, :n] = ab * ts_s

@@ -1,0 +1,55 @@
+# The loaded stage (paper IV.D, Fig. 14) on the emulator, in-process on
+# python-can's virtual bus, clocked in lockstep at the paper's 20 kHz.
+# The virtual bus stands for no physical link (an ideal link, as the paper's
+# dSPACE board was), so the CAN link budget does not limit the loop rate.
+name: emulated-loaded
+description: loaded stage (resonance 1616 -> 1415 Hz, designs/stage-loaded.yaml) with hysteresis, noise and 16-bit converters; ideal link
+ts_s: 5.0e-5
+pacing: lockstep
+box:
+  backend: can
+  cycle: compact            # compact: the command doubles as SYNC | canopen: SYNC, command, sample
+  node_id: 1
+  can: {interface: virtual, channel: hil-bench, fd: false, bitrate_bps: 1000000}
+  link: {stands_for: ideal}
+  timeout_s: 0.01
+  heartbeat_timeout_s: 1.0
+  dac: {min_v: 0.0, max_v: 10.0, bits: 16}
+  adc: {min_v: 0.0, max_v: 10.0, bits: 16}
+emulator:                   # the stage's physics (drivers/emulator, docs/emulator.md)
+  run: inprocess            # inprocess (stepped in the caller's thread) | process
+  plant: ../designs/stage-loaded.yaml
+  seed: 1                   # sensor noise (and default fault) seed
+  ideal: false              # true: every nonlinearity and the noise off
+  hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
+    enabled: true
+    model: bouc-wen         # bouc-wen | prandtl-ishlinskii
+    parameters: {alpha: 0.1635, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
+    substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
+  noise: {enabled: true, rms_nm: 2.07}                 # sensor resolution of the paper
+  dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0, slew_v_per_s: 1.0e+6}  # input-referred
+  faults:                   # for the executive's tests; the CAN node applies frame faults
+    enabled: false
+    drop_rate: 0.0
+    duplicate_rate: 0.0
+    delay_rate: 0.0
+    delay_cycles: 1
+    reorder_rate: 0.0
+    corrupt_rate: 0.0
+    heartbeat_stop_at_cycle: null
+    freeze_sensor_at_cycle: null
+limits:
+  dac_min_v: 0.0
+  dac_max_v: 10.0
+  safe_v: 0.0
+  slew_v_per_s: 2.0e+5
+  ramp_v_per_s: 1000.0
+  sensor_min_v: -0.5
+  sensor_max_v: 10.0
+  max_missing_in_row: 5
+realtime:
+  overrun_policy: warn
+  max_overruns_in_row: 10
+dpf_interp_order: 1

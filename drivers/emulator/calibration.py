@@ -1,0 +1,113 @@
+"""Open-loop triangle runs on the bare :class:`StageModel` and the hysteresis width h/H.
+
+Used to calibrate the input hysteresis against the paper's Table II (open loop,
+100 Hz triangle over the travel: 21.7859 %) and by ``benchmarks/bench_emulator.py``.
+The width follows the bench's one definition (``/work/notes/contracts.md``):
+x = reference (um), y = measured position (um) over whole periods; rising and
+falling branches interpolated on a common x grid over their overlap;
+h = max |y_rise - y_fall|, H = max(y) - min(y), width = 100 h / H.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivers.emulator.config import EmulatorConfig
+from drivers.emulator.stage import StageModel
+
+#: paper, Table II / section IV.C: open-loop hysteresis width at 100 Hz, %
+PAPER_OPEN_LOOP_WIDTH_100HZ_PCT = 21.7859
+
+
+def triangle(n: int, ts_s: float, freq_hz: float, lo: float, hi: float) -> NDArray[np.float64]:
+    """Samples k = 0..n-1 of a triangle from ``lo`` (phase 0) up to ``hi`` (half period)."""
+    ph = (np.arange(n) * ts_s * freq_hz) % 1.0
+    tri = np.where(ph < 0.5, 2.0 * ph, 2.0 - 2.0 * ph)
+    out: NDArray[np.float64] = lo + (hi - lo) * tri
+    return out
+
+
+def open_loop_triangle(
+    cfg: EmulatorConfig,
+    ts_s: float,
+    freq_hz: float,
+    periods: int = 2,
+    settle_periods: int = 1,
+    lo_v: float | None = None,
+    hi_v: float | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Open-loop triangle over the DAC range (the travel); returns (r_um, y_um) of the
+    measured periods.
+
+    The command is the offset-free feedforward u_k = r_k / G(0) (DAC volts),
+    u_k applied after y_k is sampled (the bench's one-sample computation delay).
+    """
+    model = StageModel(cfg, ts_s)
+    g0 = cfg.plant.dc_gain()
+    lo = cfg.dac.min_v if lo_v is None else lo_v
+    hi = cfg.dac.max_v if hi_v is None else hi_v
+    per = 1.0 / freq_hz / ts_s
+    n_settle = round(settle_periods * per)
+    n = n_settle + round(periods * per)
+    u = triangle(n, ts_s, freq_hz, lo, hi)
+    y = np.empty(n)
+    step = model.sample_and_apply_volts
+    for k, uk in enumerate(u.tolist()):
+        y[k] = step(uk)
+    v_per_um = cfg.plant.sensor_v_per_um
+    r_um = u[n_settle:] * g0 / v_per_um
+    y_um = y[n_settle:] / v_per_um
+    return r_um, y_um
+
+
+def hysteresis_width(x: NDArray[np.float64], y: NDArray[np.float64], grid: int = 2000) -> float:
+    """The width 100 h / H (%) of the loop traced by reference ``x`` and position ``y``."""
+    dx = np.diff(x)
+    xr, yr = x[1:][dx > 0], y[1:][dx > 0]
+    xf, yf = x[1:][dx < 0], y[1:][dx < 0]
+    lo = max(xr.min(), xf.min())
+    hi = min(xr.max(), xf.max())
+    g = np.linspace(lo, hi, grid)
+    o_r = np.argsort(xr, kind="stable")
+    o_f = np.argsort(xf, kind="stable")
+    h = float(np.max(np.abs(np.interp(g, xr[o_r], yr[o_r]) - np.interp(g, xf[o_f], yf[o_f]))))
+    big_h = float(y.max() - y.min())
+    return 100.0 * h / big_h
+
+
+def open_loop_width(cfg: EmulatorConfig, ts_s: float, freq_hz: float, periods: int = 2) -> float:
+    """Hysteresis width (%) of an open-loop triangle over the travel at ``freq_hz``."""
+    r, y = open_loop_triangle(cfg, ts_s, freq_hz, periods=periods)
+    return hysteresis_width(r, y)
+
+
+def calibrate_alpha(
+    cfg: EmulatorConfig,
+    ts_s: float,
+    target_pct: float = PAPER_OPEN_LOOP_WIDTH_100HZ_PCT,
+    freq_hz: float = 100.0,
+    tol_pct: float = 1e-3,
+) -> float:
+    """The Bouc-Wen ``alpha`` (beta, gamma kept) that gives ``target_pct`` at ``freq_hz``,
+    by bisection (the width grows monotonically with alpha)."""
+    p = dict(cfg.hysteresis.parameters)
+
+    def width(alpha: float) -> float:
+        hc = replace(cfg.hysteresis, enabled=True, model="bouc-wen",
+                     parameters={**p, "alpha": alpha})
+        return open_loop_width(replace(cfg, hysteresis=hc), ts_s, freq_hz)
+
+    lo, hi = 0.0, 0.9
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        w = width(mid)
+        if abs(w - target_pct) < tol_pct:
+            return mid
+        if w < target_pct:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
