@@ -18,7 +18,7 @@ from hil import __version__
 from hil.errors import HilError
 
 #: subcommand modules, in the order ``hil --help`` lists them
-SUBCOMMANDS: tuple[str, ...] = ("design",)
+SUBCOMMANDS: tuple[str, ...] = ("design", "run")
 
 
 def build_parser() -> argparse.ArgumentParser:
