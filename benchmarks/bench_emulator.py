@@ -1,0 +1,81 @@
+"""Stage emulator hot path: SYNCs per second of StageModel.sample_and_apply, effects on/off.
+
+Run: .venv/bin/python benchmarks/bench_emulator.py
+
+The drivers benchmark needs >= 40,000 lockstep cycles/s through driver + bus +
+emulator (25 us a cycle); the physics should take a few microseconds of it.
+Also prints the open-loop hysteresis calibration (h/H at 1 and 100 Hz).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from drivers.emulator import EmulatorConfig, StageModel, emulator_config_from_bench
+from drivers.emulator.calibration import (
+    PAPER_OPEN_LOOP_WIDTH_100HZ_PCT,
+    open_loop_width,
+)
+from hil.bench import load_bench
+
+ROOT = Path(__file__).resolve().parents[1]
+N = 200_000
+BUDGET_US = 1e6 / 40_000
+
+
+def rate(cfg: EmulatorConfig, ts_s: float, codes: list[int]) -> float:
+    """Best of 3 runs, SYNCs per second."""
+    best = 0.0
+    for _ in range(3):
+        model = StageModel(cfg, ts_s)
+        step = model.sample_and_apply
+        t0 = time.perf_counter()
+        for c in codes:
+            step(c)
+        best = max(best, len(codes) / (time.perf_counter() - t0))
+    return best
+
+
+def main() -> None:
+    bench = load_bench(ROOT / "benches/emulated.yaml")
+    cfg = emulator_config_from_bench(bench)
+    ts = bench.ts_s
+    # a 100 Hz triangle over the travel in DAC codes: every step moves the command
+    k = np.arange(N)
+    ph = (k * ts * 100.0) % 1.0
+    codes = np.round(65535 * np.where(ph < 0.5, 2 * ph, 2 - 2 * ph)).astype(int).tolist()
+    cases = [
+        ("all effects on (bench default)", cfg),
+        ("ideal (all effects off)", cfg.ideal_copy()),
+        ("hysteresis only", cfg.ideal_copy().with_effects(hysteresis=True)),
+        ("noise only", cfg.ideal_copy().with_effects(noise=True)),
+        ("converters + amplifier only", cfg.ideal_copy().with_effects(
+            dac=True, adc=True, amplifier=True)),
+        ("all on, hysteresis RK4 substeps=8",
+         replace(cfg, hysteresis=replace(cfg.hysteresis, substeps=8))),
+    ]
+    print(f"StageModel.sample_and_apply, {N} SYNCs of a 100 Hz triangle, best of 3")
+    print(f"{'case':38s} {'SYNC/s':>12s} {'us/SYNC':>9s} {'share of 25 us':>15s}")
+    for name, c in cases:
+        r = rate(c, ts, codes)
+        print(f"{name:38s} {r:12,.0f} {1e6 / r:9.2f} {100 * (1e6 / r) / BUDGET_US:14.1f}%")
+    print()
+    t0 = time.perf_counter()
+    noiseless = cfg.with_effects(noise=False)
+    w100 = open_loop_width(cfg, ts, 100.0, periods=3)
+    w1 = open_loop_width(noiseless, ts, 1.0, periods=1)
+    w100_lin = open_loop_width(cfg.ideal_copy(), ts, 100.0, periods=2)
+    print("open-loop hysteresis width h/H (triangle over the DAC range, u = r / G(0)):")
+    print(f"  100 Hz: {w100:6.2f} %   (paper Table II: {PAPER_OPEN_LOOP_WIDTH_100HZ_PCT} %; "
+          f"ratio {w100 / PAPER_OPEN_LOOP_WIDTH_100HZ_PCT:.3f})")
+    print(f"    1 Hz: {w1:6.2f} %")
+    print(f"  100 Hz linear plant alone (lag + one sample): {w100_lin:6.2f} %")
+    print(f"  ({time.perf_counter() - t0:.2f} s)")
+
+
+if __name__ == "__main__":
+    main()
