@@ -6,14 +6,15 @@ name: emulated-paper
 description: paper stage (eq. 1) with hysteresis, noise and 16-bit converters; ideal link
 ts_s: 5.0e-5
 pacing: lockstep
-box:
+box:                        # the ADC/DAC box and its link (drivers/config.py, docs/drivers.md)
   backend: can
-  cycle: compact            # compact: the command doubles as SYNC | canopen: SYNC, command, sample
+  cycle: compact            # compact: the command doubles as SYNC | canopen: command, SYNC, sample
   node_id: 1
-  can: {interface: virtual, channel: hil-bench, fd: false, bitrate_bps: 1000000}
-  link: {stands_for: ideal}
+  can: {interface: virtual, channel: hil-bench, fd: false}
+  link: {stands_for: ideal, delay_samples: 0}   # ideal: no bus time, as the paper's dSPACE board
   timeout_s: 0.01
   heartbeat_timeout_s: 1.0
+  heartbeat_period_s: 0.1
   dac: {min_v: 0.0, max_v: 10.0, bits: 16}
   adc: {min_v: 0.0, max_v: 10.0, bits: 16}
 emulator:                   # the stage's physics (drivers/emulator, docs/emulator.md)

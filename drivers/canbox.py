@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import time
+from contextlib import AbstractContextManager
 from typing import Any, Protocol
 
 import can
@@ -69,11 +70,13 @@ class CanBox(Box):
 
     backend = "can"
 
-    def __init__(self, cfg: BoxConfig, safe_v: float, peer: Peer | None = None) -> None:
+    def __init__(self, cfg: BoxConfig, safe_v: float, peer: Peer | None = None,
+                 companion: AbstractContextManager[object] | None = None) -> None:
         super().__init__()
         self.cfg = cfg
         self.safe_v = safe_v
         self.peer = peer
+        self.companion = companion
         ids = codec.cob_ids(cfg.node_id)
         self.ids = ids
         self._bus: can.BusABC | None = None
@@ -108,7 +111,14 @@ class CanBox(Box):
             ]
         else:
             filters = [f.as_dict() for f in self.cfg.can.filters] or None
-        self._bus = open_bus(self.cfg, filters)
+        if self.companion is not None:
+            self.companion.__enter__()
+        try:
+            self._bus = open_bus(self.cfg, filters)
+        except BaseException:
+            if self.companion is not None:
+                self.companion.__exit__(None, None, None)
+            raise
         if self.peer is not None:
             try:
                 self.peer.open()
@@ -123,9 +133,13 @@ class CanBox(Box):
                 self.peer.service()   # let the emulator take the safe command
                 self.peer.close()
         finally:
-            if self._bus is not None:
-                self._bus.shutdown()
-                self._bus = None
+            try:
+                if self._bus is not None:
+                    self._bus.shutdown()
+                    self._bus = None
+            finally:
+                if self.companion is not None:
+                    self.companion.__exit__(None, None, None)
 
     def _configure(self) -> BoxInfo:
         bus = self._require_bus()
@@ -292,13 +306,26 @@ class CanBox(Box):
 
 
 def from_bench(bench: Bench) -> Box:
-    """The registry factory of backend ``can``: a CAN box, with the in-process emulator if asked."""
+    """The registry factory of backend ``can``.
+
+    ``emulator.run: inprocess``: the emulator node joins the same virtual bus and
+    is stepped in the caller's thread. ``emulator.run: process``: the box starts
+    ``hil emulator --bench FILE`` as a child for its lifetime (udp_multicast or
+    socketcan). No ``emulator:``: a real box.
+    """
     from drivers.config import box_config
 
     cfg = box_config(bench)
     peer: Peer | None = None
-    if bench.emulator is not None and bench.emulator.get("run", "inprocess") == "inprocess":
+    companion: AbstractContextManager[object] | None = None
+    run = bench.emulator.get("run", "inprocess") if bench.emulator is not None else None
+    if run == "inprocess":
         from drivers.emulator.node import node_for_bench
 
         peer = node_for_bench(bench, cfg)
-    return CanBox(cfg, bench.limits.safe_v, peer=peer)
+    elif run == "process":
+        from drivers.emulator.process import EmulatorProcess, check_process_bus
+
+        check_process_bus(cfg)
+        companion = EmulatorProcess(bench.source)
+    return CanBox(cfg, bench.limits.safe_v, peer=peer, companion=companion)

@@ -141,7 +141,7 @@ def budget(cfg: BoxConfig, ts_s: float) -> Budget:
     if wire is None:
         return Budget(None, frames, cycle_bits, 0.0, 0.0, 0.0, None, cfg.link.max_bus_load, ts_s)
     cycle_s = sum(f.seconds(wire) for f in frames)
-    hb = frame_bits(codec.HEARTBEAT_DLC, wire.fd, "HEARTBEAT")
+    hb = classic_frame_bits(codec.HEARTBEAT_DLC, "HEARTBEAT")   # the node sends it classic
     hb_load = hb.seconds(wire) / cfg.heartbeat_period_s
     room = cfg.link.max_bus_load - hb_load
     max_rate = room / cycle_s if room > 0 else 0.0

@@ -1,0 +1,62 @@
+# The paper's stage on the emulator running as a process of its own, on
+# python-can's udp_multicast interface (no kernel CAN support needed).
+# A box opened on this bench (drivers.open_box) starts `hil emulator --bench
+# benches/emulated-udp.yaml` as a child process and stops it on close; the
+# emulator can also be started by hand with that command.
+# The UDP bus stands for no physical link (ideal link).
+name: emulated-udp
+description: paper stage emulated in its own process over udp_multicast; ideal link
+ts_s: 5.0e-5
+pacing: lockstep
+box:
+  backend: can
+  cycle: compact
+  node_id: 1
+  can:
+    interface: udp_multicast
+    channel: 239.74.163.2   # IPv4 multicast group (python-can's default)
+    fd: false
+    options: {port: 43113, hop_limit: 1}
+  link: {stands_for: ideal, delay_samples: 0}
+  timeout_s: 0.05           # a UDP round trip between processes takes ~0.1 ms, more under load
+  heartbeat_timeout_s: 2.0
+  heartbeat_period_s: 0.1
+  dac: {min_v: 0.0, max_v: 10.0, bits: 16}
+  adc: {min_v: 0.0, max_v: 10.0, bits: 16}
+emulator:                   # the stage's physics (drivers/emulator, docs/emulator.md)
+  run: process
+  plant: ../designs/stage-paper.yaml
+  seed: 1                   # sensor noise (and default fault) seed
+  ideal: false              # true: every nonlinearity and the noise off
+  hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
+    enabled: true
+    model: bouc-wen         # bouc-wen | prandtl-ishlinskii
+    parameters: {alpha: 0.1635, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
+    substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
+  noise: {enabled: true, rms_nm: 2.07}                 # sensor resolution of the paper
+  dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0, slew_v_per_s: 1.0e+6}  # input-referred
+  faults:                   # for the executive's tests; the CAN node applies frame faults
+    enabled: false
+    drop_rate: 0.0
+    duplicate_rate: 0.0
+    delay_rate: 0.0
+    delay_cycles: 1
+    reorder_rate: 0.0
+    corrupt_rate: 0.0
+    heartbeat_stop_at_cycle: null
+    freeze_sensor_at_cycle: null
+limits:
+  dac_min_v: 0.0
+  dac_max_v: 10.0
+  safe_v: 0.0
+  slew_v_per_s: 2.0e+5
+  ramp_v_per_s: 1000.0
+  sensor_min_v: -0.5
+  sensor_max_v: 10.0
+  max_missing_in_row: 5
+realtime:
+  overrun_policy: warn
+  max_overruns_in_row: 10
+dpf_interp_order: 1
