@@ -25,6 +25,7 @@ from scipy import signal
 
 from hil.errors import LogError
 from hil.logread import Run
+from hil.loopschema import LoopFlags
 
 _BLOCK = 1 << 21  # elements per vectorised block of the shift search
 
@@ -175,11 +176,20 @@ def best_shift(r: np.ndarray, y: np.ndarray, period_samples: int) -> Tracking:
         periods=n // p, period_samples=p, pp=pp)
 
 
-def _window(run: Run) -> int:
-    """Index of the first sample of the measured window (t >= t_start_s)."""
-    t0 = float(run.params.get("t_start_s", 0.0))
+def window(run: Run) -> tuple[int, int]:
+    """[i0, i1): the measured window t_start_s <= t < t_start_s + duration_s, cut where
+    the executive began ramping to the safe output (a stop), if earlier."""
+    p = run.params
+    t0 = float(p.get("t_start_s", 0.0))
     t = run.t_s
-    return int(np.searchsorted(t, t0 - 1e-12))
+    i0 = int(np.searchsorted(t, t0 - 1e-12))
+    dur = p.get("duration_s")
+    i1 = t.shape[0] if not isinstance(dur, int | float) else int(
+        np.searchsorted(t, t0 + float(dur) - 1e-12))
+    ramp = np.flatnonzero(run.col("flags")[:i1] & int(LoopFlags.RAMPING_TO_SAFE))
+    if ramp.size:
+        i1 = min(i1, int(ramp[0]))
+    return i0, max(i0, i1)
 
 
 def _period(run: Run) -> int:
@@ -191,9 +201,9 @@ def _period(run: Run) -> int:
 
 def tracking(run: Run) -> Tracking:
     """Eqs. (26)-(28) of a periodic run (triangle or sine), in um."""
-    i0 = _window(run)
+    i0, i1 = window(run)
     p = _period(run)
-    r, y = run.col("r_um")[i0:], run.col("y_um")[i0:]
+    r, y = run.col("r_um")[i0:i1], run.col("y_um")[i0:i1]
     tr = best_shift(r, y, p)
     return Tracking(**{**asdict(tr), "shift_s": tr.k_star * run.ts_s})
 
@@ -238,15 +248,23 @@ def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresi
                       x_grid=centres, y_rise=yr, y_fall=yf)
 
 
-def hysteresis(run: Run) -> Hysteresis:
-    """Hysteresis width of a periodic run over whole periods of its window, in um."""
-    i0 = _window(run)
+def hysteresis(run: Run, lag_removed: bool = False) -> Hysteresis:
+    """Hysteresis width of a periodic run over whole periods of its window, in um.
+
+    With ``lag_removed`` x is the shifted reference r(t - k* Ts) of eq. (28) instead of
+    r: the loop then shows the hysteresis without the loop's tracking lag (which, in
+    closed loop at 100 Hz, opens the y(r) loop far more than the hysteresis does).
+    """
+    i0, i1 = window(run)
     p = _period(run)
-    r, y = run.col("r_um")[i0:], run.col("y_um")[i0:]
+    r, y = run.col("r_um")[i0:i1], run.col("y_um")[i0:i1]
     n = (r.shape[0] // p) * p
     if n == 0:
         raise LogError(f"{run.path}: the measured window holds no whole period")
-    return hysteresis_width(r[:n], y[:n])
+    x = r[:n]
+    if lag_removed:
+        x = np.roll(x, best_shift(x, y[:n], p).k_star)
+    return hysteresis_width(x, y[:n])
 
 
 # --------------------------------------------------------------------------- frequency
@@ -301,12 +319,12 @@ def h1_estimate(r: np.ndarray, y: np.ndarray, fs_hz: float, band_hz: tuple[float
 
 def frequency_response(run: Run, nperseg: int | None = None) -> FreqResponse:
     """H1 of r -> y of a white-noise run over its measured window."""
-    i0 = _window(run)
+    i0, i1 = window(run)
     band = run.params.get("band_hz")
     fs = 1.0 / run.ts_s
     if not (isinstance(band, list | tuple) and len(band) == 2):
         band = [1.0, fs / 2]
-    r, y = run.col("r_um")[i0:], run.col("y_um")[i0:]
+    r, y = run.col("r_um")[i0:i1], run.col("y_um")[i0:i1]
     return h1_estimate(r, y, fs, (float(band[0]), float(band[1])), nperseg=nperseg)
 
 
@@ -371,7 +389,8 @@ def step(run: Run) -> Step:
     """Step figures of a step run (um)."""
     t_step = float(run.params.get("t_step_s", run.params.get("t_start_s", 0.0)))
     s = run.params.get("step_um")
-    return step_response(run.t_s, run.col("y_um"), t_step,
+    _, i1 = window(run)
+    return step_response(run.t_s[:i1], run.col("y_um")[:i1], t_step,
                          float(s) if isinstance(s, int | float) else None)
 
 
@@ -415,7 +434,8 @@ def run_metrics(run: Run) -> dict[str, Any]:
     if kind in ("triangle", "sine"):
         tr = tracking(run)
         out["tracking"] = {k: v for k, v in asdict(tr).items()}
-        out["hysteresis"] = hysteresis(run).summary()
+        out["hysteresis"] = {**hysteresis(run).summary(),
+                             "width_lag_removed_pct": hysteresis(run, True).width_pct}
     elif kind == "noise":
         out["frequency_response"] = frequency_response(run).summary()
     elif kind == "step":

@@ -1,0 +1,70 @@
+"""``hil metrics FILE... [--json]``: the paper's metrics of runs, from their MCAP files."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from hil.logread import read_run
+from hil.metrics import run_metrics
+
+
+def _fmt(v: Any, unit: str = "", scale: float = 1.0, digits: int = 4) -> str:
+    if v is None:
+        return "-"
+    return f"{v * scale:.{digits}g}{unit}"
+
+
+def summary_lines(m: dict[str, Any]) -> list[str]:
+    """A readable block for one run's metrics."""
+    lines = [f"{m['run_id']}: {m['experiment']} ({m['kind']}), {m['controller']}, "
+             f"{m['steps']} steps, stop: {m['stop_reason']}"
+             + (" [truncated file]" if m["truncated"] else "")]
+    if "tracking" in m:
+        t = m["tracking"]
+        lines.append(f"  tracking @ {m['params'].get('freq_hz')} Hz: e_m {t['e_m_pct']:.4f} %, "
+                     f"e_rms {t['e_rms_pct']:.4f} %, k* {t['k_star']} "
+                     f"({t['shift_s'] * 1e3:.3f} ms), {t['periods']} periods")
+    if "hysteresis" in m:
+        h = m["hysteresis"]
+        lines.append(f"  hysteresis: h/H {h['width_pct']:.4f} % "
+                     f"(h {h['h_um']:.4f} um, H {h['H_um']:.4f} um)")
+    if "frequency_response" in m:
+        f = m["frequency_response"]
+        lines.append(f"  bandwidth (-3 dB): {_fmt(f['bandwidth_hz'], ' Hz')}, "
+                     f"peak {f['peak_db']:.2f} dB, resolution {f['resolution_hz']:.3g} Hz")
+    if "step" in m:
+        s = m["step"]
+        lines.append(f"  step {s['step']:.4g} um: rise {_fmt(s['rise_s'], ' ms', 1e3)}, "
+                     f"settling {_fmt(s['settling_s'], ' ms', 1e3)}, "
+                     f"overshoot {s['overshoot_pct']:.3g} %")
+    if "timing" in m:
+        t = m["timing"]
+        lat = t.get("lateness_us", {})
+        lines.append(f"  timing: overruns {t.get('overruns')} "
+                     f"({_fmt(t.get('overrun_share_pct'), ' %')}), lateness p99 "
+                     f"{_fmt(lat.get('p99'), ' us')}, p99.9 {_fmt(lat.get('p99_9'), ' us')}")
+    return lines
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compute and print the metrics of every file."""
+    results = [run_metrics(read_run(f)) for f in args.files]
+    if args.json:
+        json.dump({"runs": results}, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        for m in results:
+            print("\n".join(summary_lines(m)))
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``hil metrics``."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "metrics", help="the paper's metrics of recorded runs (MCAP files)")
+    p.add_argument("files", nargs="+", metavar="FILE", help="run logs (.mcap)")
+    p.add_argument("--json", action="store_true", help="print {\"runs\": [...]} as JSON")
+    p.set_defaults(func=run)

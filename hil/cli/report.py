@@ -1,0 +1,49 @@
+"""``hil report FILE... [--out DIR]`` and ``hil compare A B [--json]``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from hil.compare import compare_paths, render
+from hil.report import report_paths
+
+
+def _report(args: argparse.Namespace) -> int:
+    files = report_paths(args.files, args.out)
+    print(f"wrote {files.html}, {files.markdown}, {files.summary} and "
+          f"{len(files.figures)} figure(s)")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    rows = compare_paths(args.a, args.b)
+    if args.json:
+        json.dump({"a": args.a, "b": args.b, "rows": rows}, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(render(rows, args.a, args.b))
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``hil report``."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "report", help="HTML + Markdown review (tables, figures) of recorded runs")
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="run logs (.mcap), directories or globs")
+    p.add_argument("--out", default="reports/review", metavar="DIR",
+                   help="output directory (default reports/review)")
+    p.set_defaults(func=_report)
+
+
+def register_compare(sub: Any) -> None:
+    """Add ``hil compare`` (listed as its own entry of ``SUBCOMMANDS``)."""
+    c: argparse.ArgumentParser = sub.add_parser(
+        "compare", help="Table-I-like comparison of two runs or two sets of runs")
+    c.add_argument("a", metavar="A", help="run log, directory or glob")
+    c.add_argument("b", metavar="B", help="run log, directory or glob")
+    c.add_argument("--json", action="store_true", help="print the rows as JSON")
+    c.set_defaults(func=_compare)

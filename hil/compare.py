@@ -1,0 +1,117 @@
+"""Compare two runs, or two sets of runs: a Table-I-like table of A against B.
+
+A and B are each a file, a directory (its ``*.mcap``) or a glob. Runs are
+matched by what they measure: (experiment, kind, frequency, loaded stage);
+within a set, runs of the same key are averaged. Each row gives A's and B's
+figures and B's change against A (for errors: the reduction, 1 - B/A).
+"""
+
+from __future__ import annotations
+
+import glob
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil.errors import LogError
+from hil.report import Reviewed, review
+from hil.run_figures import is_loaded
+
+#: (section of run_metrics, key, label, lower is better)
+_FIGURES: tuple[tuple[str, str, str, bool], ...] = (
+    ("tracking", "e_m_pct", "e_m %", True),
+    ("tracking", "e_rms_pct", "e_rms %", True),
+    ("hysteresis", "width_pct", "h/H %", True),
+    ("frequency_response", "bandwidth_hz", "bandwidth Hz", False),
+    ("step", "rise_s", "rise s", True),
+    ("step", "settling_s", "settling s", True),
+    ("step", "overshoot_pct", "overshoot %", True),
+)
+
+
+def expand(spec: str | Path) -> list[Path]:
+    """A file, a directory's ``*.mcap`` or a glob -> sorted files (LogError if none)."""
+    p = Path(spec)
+    if p.is_dir():
+        files = sorted(p.glob("*.mcap"))
+    elif any(ch in str(spec) for ch in "*?["):
+        files = sorted(Path(f) for f in glob.glob(str(spec)))
+    else:
+        if not p.exists():
+            raise LogError(f"{p}: no such log file or directory")
+        files = [p]
+    if not files:
+        raise LogError(f"{spec}: no .mcap files there")
+    return files
+
+
+def _key(rv: Reviewed) -> tuple[str, str, float, bool]:
+    f = rv.m["params"].get("freq_hz")
+    return (rv.run.experiment, rv.run.kind, float(f) if isinstance(f, int | float) else 0.0,
+            is_loaded(rv.run))
+
+
+def _figures(group: Sequence[Reviewed]) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    for sec, key, lab, _ in _FIGURES:
+        vals = [rv.m[sec][key] for rv in group if sec in rv.m and rv.m[sec].get(key) is not None]
+        if any(sec in rv.m for rv in group):
+            out[lab] = float(np.mean(vals)) if vals else None
+    return out
+
+
+def compare(a: Sequence[Reviewed], b: Sequence[Reviewed]) -> list[dict[str, Any]]:
+    """Rows {experiment, kind, freq_hz, loaded, runs_a, runs_b, figures: {label: {a, b,
+    change_pct}}} for every key present in both sets."""
+    ga: dict[tuple[str, str, float, bool], list[Reviewed]] = defaultdict(list)
+    gb: dict[tuple[str, str, float, bool], list[Reviewed]] = defaultdict(list)
+    for rv in a:
+        ga[_key(rv)].append(rv)
+    for rv in b:
+        gb[_key(rv)].append(rv)
+    rows = []
+    for key in sorted(set(ga) & set(gb)):
+        fa, fb = _figures(ga[key]), _figures(gb[key])
+        figs: dict[str, dict[str, float | None]] = {}
+        for lab in fa:
+            va, vb = fa[lab], fb.get(lab)
+            lower_better = next(lb for _, _, lab2, lb in _FIGURES if lab2 == lab)
+            change = None
+            if va is not None and vb is not None and va != 0:
+                change = 100.0 * ((1.0 - vb / va) if lower_better else (vb / va - 1.0))
+            figs[lab] = {"a": va, "b": vb, "change_pct": change}
+        rows.append({"experiment": key[0], "kind": key[1], "freq_hz": key[2],
+                     "loaded": key[3], "runs_a": len(ga[key]), "runs_b": len(gb[key]),
+                     "controllers_a": sorted({rv.run.controller for rv in ga[key]}),
+                     "controllers_b": sorted({rv.run.controller for rv in gb[key]}),
+                     "figures": figs})
+    return rows
+
+
+def compare_paths(spec_a: str | Path, spec_b: str | Path) -> list[dict[str, Any]]:
+    """Read both sets and compare them (LogError when nothing matches)."""
+    a, b = review(expand(spec_a)), review(expand(spec_b))
+    rows = compare(a, b)
+    if not rows:
+        raise LogError(f"compare: no experiment of {spec_a} matches one of {spec_b} "
+                       "(same experiment, kind and frequency)")
+    return rows
+
+
+def render(rows: Sequence[dict[str, Any]], name_a: str = "A", name_b: str = "B") -> str:
+    """A Markdown table; 'change' is the reduction for errors, the gain for bandwidth."""
+
+    def f(v: float | None) -> str:
+        return "-" if v is None else f"{v:.4g}"
+
+    lines = [f"| experiment | f (Hz) | figure | {name_a} | {name_b} | change % |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        exp = r["experiment"] + (" (loaded)" if r["loaded"] else "")
+        for lab, v in r["figures"].items():
+            lines.append(f"| {exp} | {f(r['freq_hz'] or None)} | {lab} | {f(v['a'])} | "
+                         f"{f(v['b'])} | {f(v['change_pct'])} |")
+    return "\n".join(lines)

@@ -1,0 +1,304 @@
+"""Review of recorded runs: the paper's tables beside ours, figures, one page.
+
+:func:`summarise` turns runs (read from their MCAP files alone) into our
+Table I (tracking errors), Table II (hysteresis widths), the bandwidths and the
+step figures, each beside the paper's numbers (:mod:`hil.paper_values`) and,
+where the run's design file carries them, the design module's predictions.
+:func:`write_report` writes ``report.md`` (tables, PNG figures beside it),
+``report.html`` (self-contained, figures embedded as base64) and
+``summary.json`` (every figure, and every run's metrics) into one directory.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil import paper_values as paper
+from hil.errors import HilError, LogError
+from hil.logread import Run, read_run
+from hil.metrics import run_metrics
+from hil.run_figures import CONTROLLER_ORDER, all_figures, is_loaded
+
+CONTROLLERS_I = ("pi", "pi+dpf")
+
+
+@dataclass
+class Reviewed:
+    """A run and its metrics."""
+
+    run: Run
+    m: dict[str, Any]
+
+
+def review(paths: Iterable[str | Path]) -> list[Reviewed]:
+    """Read every file and compute its metrics (a LogError names a bad file)."""
+    out = []
+    for p in paths:
+        run = read_run(p)
+        out.append(Reviewed(run, run_metrics(run)))
+    return out
+
+
+def _mean(vals: Sequence[float | None]) -> float | None:
+    v = [x for x in vals if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+def _pred_bandwidth(run: Run) -> dict[str, float | None]:
+    pred = run.design.get("predictions") or {}
+    out: dict[str, float | None] = {}
+    for k in ("continuous", "discrete"):
+        sec = pred.get(k) if isinstance(pred, dict) else None
+        bw = sec.get("bandwidth_hz") if isinstance(sec, dict) else None
+        out[k] = float(bw) if isinstance(bw, int | float) else None
+    return out
+
+
+def _case(rv: Reviewed) -> str:
+    return rv.run.controller + (" loaded" if is_loaded(rv.run) else "")
+
+
+def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
+    """Our tables beside the paper's (plain JSON-able data)."""
+    tri = [rv for rv in reviewed if rv.run.experiment == "triangle" and "tracking" in rv.m
+           and not is_loaded(rv.run)]
+    freqs = sorted({float(rv.m["params"]["freq_hz"]) for rv in tri} | set(paper.TABLE_I))
+    table_i = []
+    for f in freqs:
+        row: dict[str, Any] = {"freq_hz": f}
+        for c in CONTROLLERS_I:
+            sel = [rv.m["tracking"] for rv in tri
+                   if rv.run.controller == c and float(rv.m["params"]["freq_hz"]) == f]
+            row[c] = None if not sel else {
+                "e_m_pct": _mean([t["e_m_pct"] for t in sel]),
+                "e_rms_pct": _mean([t["e_rms_pct"] for t in sel]),
+                "k_star": sel[-1]["k_star"], "runs": len(sel)}
+        pv = paper.TABLE_I.get(f)
+        row["paper"] = None if pv is None else {c: list(pv[c]) for c in CONTROLLERS_I}
+        table_i.append(row)
+    hy = [rv for rv in reviewed if rv.run.experiment == "hysteresis" and "hysteresis" in rv.m
+          and not is_loaded(rv.run)]
+    table_ii = []
+    for f in sorted({float(rv.m["params"]["freq_hz"]) for rv in hy} | set(paper.TABLE_II)):
+        row = {"freq_hz": f}
+        for c in CONTROLLER_ORDER:
+            sel = [rv.m["hysteresis"] for rv in hy if rv.run.controller == c
+                   and float(rv.m["params"]["freq_hz"]) == f]
+            row[c] = None if not sel else {
+                "width_pct": _mean([h["width_pct"] for h in sel]),
+                "width_lag_removed_pct": _mean([h["width_lag_removed_pct"] for h in sel]),
+                "runs": len(sel)}
+        row["paper"] = paper.TABLE_II.get(f)
+        table_ii.append(row)
+    bandwidth = []
+    for rv in reviewed:
+        if "frequency_response" not in rv.m:
+            continue
+        case = _case(rv)
+        pred = _pred_bandwidth(rv.run) if rv.run.controller != "open-loop" else {}
+        bandwidth.append({"case": case, "run_id": rv.run.run_id,
+                          "bandwidth_hz": rv.m["frequency_response"]["bandwidth_hz"],
+                          "peak_db": rv.m["frequency_response"]["peak_db"],
+                          "paper_hz": paper.BANDWIDTH_HZ.get(case),
+                          "predicted_continuous_hz": pred.get("continuous"),
+                          "predicted_discrete_hz": pred.get("discrete")})
+    steps = []
+    for rv in reviewed:
+        if "step" not in rv.m:
+            continue
+        s = rv.m["step"]
+        sp: dict[str, float] = (paper.STEP.get(rv.run.controller, {})
+                                if not is_loaded(rv.run) else {})
+        steps.append({"case": _case(rv), "run_id": rv.run.run_id, "step_um": s["step"],
+                      "rise_s": s["rise_s"], "settling_s": s["settling_s"],
+                      "overshoot_pct": s["overshoot_pct"], "paper_rise_s": sp.get("rise_s"),
+                      "paper_settling_s": sp.get("settling_s")})
+    return {"table_i": table_i, "table_ii": table_ii, "bandwidth": bandwidth, "step": steps,
+            "reductions_100hz": _reductions(table_i, table_ii),
+            "runs": [rv.m for rv in reviewed]}
+
+
+def _reductions(table_i: list[dict[str, Any]], table_ii: list[dict[str, Any]]
+                ) -> dict[str, Any]:
+    def red(a: float | None, b: float | None) -> float | None:
+        return None if a is None or b is None or a == 0 else 100.0 * (1.0 - b / a)
+
+    out: dict[str, Any] = {"paper": dict(paper.REDUCTIONS_PCT)}
+    r1 = next((r for r in table_i if r["freq_hz"] == 100.0), None)
+    if r1 and r1["pi"] and r1["pi+dpf"]:
+        out["e_m_vs_pi"] = red(r1["pi"]["e_m_pct"], r1["pi+dpf"]["e_m_pct"])
+        out["e_rms_vs_pi"] = red(r1["pi"]["e_rms_pct"], r1["pi+dpf"]["e_rms_pct"])
+    r2 = next((r for r in table_ii if r["freq_hz"] == 100.0), None)
+    if r2:
+        for suffix, key in (("", "width_pct"), ("_lag_removed", "width_lag_removed_pct")):
+            w = {c: (r2[c] or {}).get(key) for c in CONTROLLER_ORDER}
+            out["hysteresis_vs_open_loop" + suffix] = red(w["open-loop"], w["pi+dpf"])
+            out["hysteresis_vs_pi" + suffix] = red(w["pi"], w["pi+dpf"])
+    return out
+
+
+# --------------------------------------------------------------------------- rendering
+
+
+def _f(v: Any, digits: int = 4, scale: float = 1.0) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float | int):
+        return f"{v * scale:.{digits}g}"
+    return str(v)
+
+
+def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]]]]:
+    """(title, header, rows) of every table, for Markdown and HTML alike."""
+    out: list[tuple[str, list[str], list[list[str]]]] = []
+    rows = []
+    for r in summary["table_i"]:
+        cells = [_f(r["freq_hz"])]
+        for c in CONTROLLERS_I:
+            ours = r[c]
+            pv = (r["paper"] or {}).get(c)
+            cells += [_f(ours and ours["e_m_pct"]), _f(pv and pv[0]),
+                      _f(ours and ours["e_rms_pct"]), _f(pv and pv[1])]
+        rows.append(cells)
+    out.append(("Table I: tracking errors after the best shift k* (ours | paper)",
+                ["f (Hz)", "PI e_m %", "paper", "PI e_rms %", "paper",
+                 "PI+DPF e_m %", "paper", "PI+DPF e_rms %", "paper"], rows))
+    rows = []
+    for r in summary["table_ii"]:
+        pv = r["paper"] or {}
+        cells = [_f(r["freq_hz"])]
+        for c in CONTROLLER_ORDER:
+            ours = r[c] or {}
+            cells += [_f(ours.get("width_pct")), _f(ours.get("width_lag_removed_pct")),
+                      _f(pv.get(c))]
+        rows.append(cells)
+    out.append(("Table II: hysteresis width h/H % (ours with x = r | ours with x = r(t - k*Ts)"
+                " | paper)",
+                ["f (Hz)", "open loop", "lag removed", "paper", "PI", "lag removed", "paper",
+                 "PI+DPF", "lag removed", "paper"], rows))
+    out.append(("Closed-loop -3 dB bandwidth, Hz (white-noise H1)",
+                ["case", "ours", "paper", "predicted (continuous)", "predicted (discrete)",
+                 "peak dB", "run"],
+                [[b["case"], _f(b["bandwidth_hz"]), _f(b["paper_hz"]),
+                  _f(b["predicted_continuous_hz"]), _f(b["predicted_discrete_hz"]),
+                  _f(b["peak_db"], 3), b["run_id"]] for b in summary["bandwidth"]]))
+    out.append(("Step response",
+                ["case", "step um", "rise ms", "paper", "settling ms", "paper", "overshoot %",
+                 "run"],
+                [[s["case"], _f(s["step_um"]), _f(s["rise_s"], 3, 1e3),
+                  _f(s["paper_rise_s"], 3, 1e3), _f(s["settling_s"], 3, 1e3),
+                  _f(s["paper_settling_s"], 3, 1e3), _f(s["overshoot_pct"], 3), s["run_id"]]
+                 for s in summary["step"]]))
+    red = summary["reductions_100hz"]
+    keys = ("e_m_vs_pi", "e_rms_vs_pi", "hysteresis_vs_open_loop", "hysteresis_vs_pi",
+            "hysteresis_vs_open_loop_lag_removed", "hysteresis_vs_pi_lag_removed")
+    out.append(("PI+DPF reductions at 100 Hz, %",
+                ["reduction", "ours", "paper"],
+                [[k, _f(red.get(k)), _f(red["paper"].get(k.removesuffix("_lag_removed")))]
+                 for k in keys]))
+    return out
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _runs_rows(summary: dict[str, Any]) -> list[list[str]]:
+    return [[m["run_id"], m["experiment"], m["controller"], str(m["steps"]),
+             m["stop_reason"] + (" (truncated)" if m["truncated"] else "")]
+            for m in summary["runs"]]
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """What :func:`write_report` wrote."""
+
+    markdown: Path
+    html: Path
+    summary: Path
+    figures: list[Path]
+
+
+def write_report(reviewed: Sequence[Reviewed], out: str | Path,
+                 title: str = "HIL bench review", notes: Sequence[str] = ()) -> ReportFiles:
+    """Write report.md, report.html, summary.json and the PNG figures into ``out``."""
+    if not reviewed:
+        raise LogError("report: no runs given")
+    d = Path(out)
+    d.mkdir(parents=True, exist_ok=True)
+    summary = summarise(reviewed)
+    figs = all_figures([rv.run for rv in reviewed])
+    fig_paths = []
+    for name, png in figs:
+        fp = d / f"{name}.png"
+        fp.write_bytes(png)
+        fig_paths.append(fp)
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    tabs = tables(summary)
+    runs_header = ["run", "experiment", "controller", "steps", "stop"]
+    md = [f"# {title}", "", f"Generated {stamp} from {len(reviewed)} run log(s), "
+          "each read alone (MCAP).", ""]
+    md += [f"- {n}" for n in notes] + ([""] if notes else [])
+    for t, h, rows in tabs:
+        md += [f"## {t}", "", _md_table(h, rows), ""]
+    md += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in fig_paths] + [""]
+    md += ["## Runs", "", _md_table(runs_header, _runs_rows(summary)), ""]
+    md_path = d / "report.md"
+    md_path.write_text("\n".join(md), encoding="utf-8")
+
+    def htable(header: list[str], rows: list[list[str]]) -> str:
+        th = "".join(f"<th>{html.escape(x)}</th>" for x in header)
+        trs = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
+                      for r in rows)
+        return f"<table><tr>{th}</tr>{trs}</table>"
+
+    body = [f"<h1>{html.escape(title)}</h1>",
+            f"<p>Generated {stamp} from {len(reviewed)} run log(s), each read alone.</p>"]
+    if notes:
+        body.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
+    for t, h, rows in tabs:
+        body += [f"<h2>{html.escape(t)}</h2>", htable(h, rows)]
+    body.append("<h2>Figures</h2>")
+    for name, png in figs:
+        b64 = base64.b64encode(png).decode("ascii")
+        body.append(f'<figure><img alt="{name}" src="data:image/png;base64,{b64}">'
+                    f"<figcaption>{name}</figcaption></figure>")
+    body += ["<h2>Runs</h2>", htable(runs_header, _runs_rows(summary))]
+    style = ("body{font-family:sans-serif;max-width:1000px;margin:auto}"
+             "table{border-collapse:collapse;margin:8px 0}"
+             "td,th{border:1px solid #bbb;padding:3px 7px;text-align:right;font-size:13px}"
+             "img{max-width:100%}")
+    page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+            f"</title><style>{style}</style></head><body>{''.join(body)}</body></html>")
+    html_path = d / "report.html"
+    html_path.write_text(page, encoding="utf-8")
+    sum_path = d / "summary.json"
+    sum_path.write_text(json.dumps(summary, indent=2, default=_json_default), encoding="utf-8")
+    return ReportFiles(md_path, html_path, sum_path, fig_paths)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON: {type(o)}")
+
+
+def report_paths(paths: Sequence[str | Path], out: str | Path) -> ReportFiles:
+    """Read, review and write the report of the given files (``hil report``)."""
+    from hil.compare import expand
+
+    files = [f for p in paths for f in expand(p)]
+    if not files:
+        raise HilError(f"report: no .mcap files in {', '.join(map(str, paths))}")
+    return write_report(review(files), out)

@@ -1,0 +1,236 @@
+"""The paper's figures (section IV) drawn from recorded runs, as PNG bytes.
+
+Each function takes the runs it applies to and returns ``(name, png_bytes)`` or
+None when no run fits. Matplotlib is used through :class:`~matplotlib.figure.Figure`
+(Agg canvas, no pyplot state). Runs are labelled by controller, and by the bench
+when it is a loaded stage.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from hil import metrics
+from hil.errors import HilError
+from hil.logread import Run
+
+Png = tuple[str, bytes]
+_COLOURS = {"open-loop": "tab:gray", "pi": "tab:blue", "pi+dpf": "tab:red"}
+CONTROLLER_ORDER = ("open-loop", "pi", "pi+dpf")
+
+
+def bench_name(run: Run) -> str:
+    """The bench's name as recorded in ``hil.run.bench``."""
+    name = run.bench.get("name")
+    return str(name) if name else ""
+
+
+def is_loaded(run: Run) -> bool:
+    """True for a run on a loaded-stage bench (its name says ``loaded``)."""
+    return "loaded" in bench_name(run)
+
+
+def label(run: Run) -> str:
+    """Legend label: controller, plus 'loaded' on the loaded stage."""
+    ctl = {"pi+dpf": "PI+DPF", "pi": "PI", "open-loop": "open loop"}.get(run.controller,
+                                                                          run.controller)
+    return ctl + (" (loaded)" if is_loaded(run) else "")
+
+
+def _colour(run: Run) -> str:
+    return _COLOURS.get(run.controller, "tab:green")
+
+
+def _png(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    return buf.getvalue()
+
+
+def _freq(run: Run) -> float:
+    return float(run.params.get("freq_hz", 0.0))
+
+
+def fig_bandwidth(runs: Sequence[Run], name: str = "fig09_bandwidth",
+                  title: str = "Closed-loop r -> y from white noise (cf. Fig. 9)") -> Png | None:
+    """Magnitude of the H1 estimate of each noise run, the -3 dB line and bandwidths."""
+    noise = [r for r in runs if r.kind == "noise"]
+    if not noise:
+        return None
+    fig = Figure(figsize=(7.5, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    for run in noise:
+        fr = metrics.frequency_response(run)
+        sel = (fr.f_hz >= fr.band_hz[0]) & (fr.f_hz <= fr.band_hz[1]) & (fr.f_hz > 0)
+        bw = fr.bandwidth_hz
+        lab = label(run) + (f": {bw:.0f} Hz" if bw is not None else "")
+        ax.semilogx(fr.f_hz[sel], 20 * np.log10(np.abs(fr.h[sel]) / fr.ref_gain),
+                    color=_colour(run), ls="--" if is_loaded(run) else "-", lw=1.2, label=lab)
+        if bw is not None:
+            ax.plot([bw], [-3.0], "o", color=_colour(run), ms=4)
+    ax.axhline(-3.0, color="k", lw=0.7, ls=":")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("magnitude (dB)")
+    ax.set_ylim(-30, 10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return name, _png(fig)
+
+
+def fig_robustness(runs: Sequence[Run]) -> Png | None:
+    """Closed-loop (and open-loop) magnitude, nominal against loaded stage (cf. Fig. 14)."""
+    noise = [r for r in runs if r.kind == "noise"]
+    if not any(is_loaded(r) for r in noise):
+        return None
+    return fig_bandwidth([r for r in noise if r.controller in ("pi+dpf", "open-loop")],
+                         "fig14_robustness",
+                         "Nominal (solid) and loaded (dashed) stage, r -> y (cf. Fig. 14)")
+
+
+def fig_step(runs: Sequence[Run]) -> Png | None:
+    """Step responses (cf. Fig. 10)."""
+    steps = [r for r in runs if r.kind == "step"]
+    if not steps:
+        return None
+    fig = Figure(figsize=(7.5, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    ref_drawn = False
+    for run in steps:
+        st = metrics.step(run)
+        t_step = float(run.params.get("t_step_s", 0.0))
+        t = (run.t_s - t_step) * 1e3
+        sel = (t >= -1.0) & (np.arange(run.steps) < metrics.window(run)[1])
+        rs = ""
+        if st.rise_s is not None:
+            rs = f": rise {st.rise_s * 1e3:.2f} ms"
+        if st.settling_s is not None:
+            rs += f", settling {st.settling_s * 1e3:.2f} ms"
+        ax.plot(t[sel], run.col("y_um")[sel] - st.y0, color=_colour(run), lw=1.2,
+                ls="--" if is_loaded(run) else "-", label=label(run) + rs)
+        if not ref_drawn:
+            r = run.col("r_um")
+            ax.plot(t[sel], r[sel] - r[sel][0], color="k", lw=0.8, ls=":", label="reference")
+            ref_drawn = True
+    ax.set_xlabel("time from the step (ms)")
+    ax.set_ylabel("position change (um)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Step responses (cf. Fig. 10)", fontsize=10)
+    fig.tight_layout()
+    return "fig10_step", _png(fig)
+
+
+def _shifted(run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """t, r, y, r(t - k* Ts) over the window's whole periods, and k*."""
+    i0, _ = metrics.window(run)
+    tr = metrics.tracking(run)
+    n = tr.periods * tr.period_samples
+    r = run.col("r_um")[i0: i0 + n]
+    y = run.col("y_um")[i0: i0 + n]
+    t = run.t_s[i0: i0 + n]
+    return t, r, y, np.roll(r, tr.k_star), tr.k_star
+
+
+def fig_tracking(runs: Sequence[Run], freq_hz: float = 100.0) -> Png | None:
+    """r, y and the shifted reference at one frequency, one panel per controller (Fig. 11)."""
+    sel = [r for r in runs if r.kind == "triangle" and r.experiment == "triangle"
+           and abs(_freq(r) - freq_hz) < 1e-9 and not is_loaded(r)]
+    if not sel:
+        return None
+    fig = Figure(figsize=(7.5, 2.6 * len(sel)))
+    for i, run in enumerate(sel):
+        ax = fig.add_subplot(len(sel), 1, i + 1)
+        t, r, y, rs, k = _shifted(run)
+        m = min(t.shape[0], 2 * round(1 / (freq_hz * run.ts_s)))
+        tt = (t[:m] - t[0]) * 1e3
+        ax.plot(tt, r[:m], "b--", lw=1, label="reference")
+        ax.plot(tt, y[:m], "r-", lw=1.2, label="position")
+        ax.plot(tt, rs[:m], "k-.", lw=1, label=f"shifted reference (k* = {k})")
+        ax.set_ylabel("um")
+        ax.set_title(f"{label(run)}, {freq_hz:g} Hz triangle", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.axes[-1].set_xlabel("time in the window (ms)")
+    fig.tight_layout()
+    return "fig11_tracking", _png(fig)
+
+
+def fig_errors(runs: Sequence[Run]) -> Png | None:
+    """Tracking errors y - r(t - k* Ts) at every triangle frequency (Fig. 12)."""
+    tri = [r for r in runs if r.kind == "triangle" and r.experiment == "triangle"
+           and not is_loaded(r)]
+    freqs = sorted({_freq(r) for r in tri})
+    if not freqs:
+        return None
+    cols = 2
+    rows = (len(freqs) + 1) // cols
+    fig = Figure(figsize=(9, 2.3 * rows))
+    for i, f in enumerate(freqs):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        for run in sorted((r for r in tri if _freq(r) == f),
+                          key=lambda r: CONTROLLER_ORDER.index(r.controller)
+                          if r.controller in CONTROLLER_ORDER else 9):
+            t, r, y, rs, _ = _shifted(run)
+            pp = float(r.max() - r.min())
+            ax.plot((t - t[0]) * f, 100 * (y - rs) / pp, color=_colour(run), lw=0.8,
+                    label=label(run))
+        ax.set_title(f"{f:g} Hz", fontsize=9)
+        ax.set_ylabel("error (% of p-p)", fontsize=8)
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=7)
+        if i == 0:
+            ax.legend(fontsize=7)
+    for ax in fig.axes[-cols:]:
+        ax.set_xlabel("periods", fontsize=8)
+    fig.suptitle("Tracking errors after the best shift k* (cf. Fig. 12)", fontsize=10)
+    fig.tight_layout()
+    return "fig12_errors", _png(fig)
+
+
+def fig_hysteresis(runs: Sequence[Run]) -> Png | None:
+    """Loops y against r at each frequency and controller (Fig. 13)."""
+    hy = [r for r in runs if r.experiment == "hysteresis" and r.kind == "triangle"
+          and not is_loaded(r)]
+    if not hy:
+        return None
+    ctls = [c for c in CONTROLLER_ORDER if any(r.controller == c for r in hy)]
+    freqs = sorted({_freq(r) for r in hy})
+    fig = Figure(figsize=(3.6 * len(freqs), 3.0 * len(ctls)))
+    for i, c in enumerate(ctls):
+        for j, f in enumerate(freqs):
+            ax = fig.add_subplot(len(ctls), len(freqs), i * len(freqs) + j + 1)
+            for run in (r for r in hy if r.controller == c and _freq(r) == f):
+                try:
+                    h = metrics.hysteresis(run)
+                except HilError:
+                    continue
+                i0, i1 = metrics.window(run)
+                p = round(1 / (f * run.ts_s))
+                n = ((i1 - i0) // p) * p
+                ax.plot(run.col("r_um")[i0: i0 + n], run.col("y_um")[i0: i0 + n],
+                        color=_colour(run), lw=0.6)
+                ax.set_title(f"{label(run)}, {f:g} Hz: h/H = {h.width_pct:.2f} %", fontsize=8)
+            ax.set_xlabel("reference (um)", fontsize=8)
+            ax.set_ylabel("position (um)", fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(True, alpha=0.3)
+    fig.suptitle("Hysteresis loops (cf. Fig. 13)", fontsize=10)
+    fig.tight_layout()
+    return "fig13_hysteresis", _png(fig)
+
+
+def all_figures(runs: Sequence[Run]) -> list[Png]:
+    """Every figure that the runs allow, in the paper's order."""
+    out: list[Png] = []
+    for fn in (fig_bandwidth, fig_step, fig_tracking, fig_errors, fig_hysteresis,
+               fig_robustness):
+        got = fn(runs)
+        if got is not None:
+            out.append(got)
+    return out
