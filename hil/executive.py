@@ -336,8 +336,8 @@ def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any
     ctrl.reset(0.0)
     primed = False
     k = 0
-    t0 = mono() + LEAD_NS
     with _gc_paused():
+        t0 = mono() + LEAD_NS
         while k < n:
             if realtime:
                 deadline = t0 + k * ts_ns

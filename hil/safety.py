@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
+from drivers.codec import Status
 from hil.bench import Limits
 from hil.loopschema import LoopFlags
 
@@ -26,8 +27,8 @@ from hil.loopschema import LoopFlags
 FROZEN_STEPS = 400
 #: ... by more than this many volts
 FROZEN_DU_V = 0.5
-#: box status bit the emulator sets while its sensor is frozen (drivers' DBC, bit 2)
-STATUS_SENSOR_FROZEN = 1 << 2
+#: box status bit of a frozen sensor (the DBC's SensorFrozen, drivers.codec.Status)
+STATUS_SENSOR_FROZEN = int(Status.SENSOR_FROZEN)
 
 
 class StopReason(Enum):

@@ -18,7 +18,8 @@ PLANT = ROOT / "designs" / "stage-paper.yaml"
 def _merge(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for k, v in changes.items():
-        out[k] = _merge(out.get(k) or {}, v) if isinstance(v, dict) else v
+        old = out.get(k)
+        out[k] = _merge(old if isinstance(old, dict) else {}, v) if isinstance(v, dict) else v
     return out
 
 

@@ -4,12 +4,14 @@ discrete prediction (hil.predict_dt): white-noise bandwidth and step rise time w
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from exec_support import bench, paper_design
 from scipy import signal
 
+from hil.bench import Bench
 from hil.executive import run
 from hil.experiments import make
 from hil.logread import read_run
@@ -19,7 +21,7 @@ from hil.predict_dt import BenchTiming, predict_discrete
 CASES = [("pi+dpf", 0.3, 2800.0), ("pi", 0.3, 1500.0)]
 
 
-def _prediction(b, ctrl: str, kp: float, ki: float) -> dict:
+def _prediction(b: Bench, ctrl: str, kp: float, ki: float) -> dict[str, Any]:
     d = paper_design(kp=kp, ki=ki)
     g, tau = (d.g, d.tau_s) if ctrl == "pi+dpf" else (0.0, 0.0)
     return predict_discrete(d.plant, g, tau, kp, ki, BenchTiming.from_bench(b))
@@ -37,7 +39,7 @@ def test_step_rise_time_matches_prediction(tmp_path: Path, ctrl: str, kp: float,
     ks = round(exp.params["t_step_s"] / b.ts_s)
     assert r[ks] - r[ks - 1] == pytest.approx(1.5)
     n = 600
-    meas = step_metrics(np.arange(n) * b.ts_s, (y[ks:ks + n] - y[ks - 1]) / 1.5, 1.0)
+    meas = step_metrics(np.arange(n, dtype=np.float64) * b.ts_s, (y[ks:ks + n] - y[ks - 1]) / 1.5, 1.0)
     pred = _prediction(b, ctrl, kp, ki)
     assert meas.rise_s == pytest.approx(pred["rise_s"], rel=0.02)
 

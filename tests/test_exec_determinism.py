@@ -22,7 +22,9 @@ def _read(path: Path) -> tuple[bytes, dict, list, list]:
         meta = {m.name: dict(m.metadata) for m in rd.iter_metadata()}
         atts = [(a.name, a.media_type) for a in rd.iter_attachments()]
         events = [json.loads(m.data) for _, _, m in rd.iter_messages(topics=["/events"])]
-        schemas = {s.name for s in rd.get_summary().schemas.values()}
+        summary = rd.get_summary()
+        assert summary is not None
+        schemas = {s.name for s in summary.schemas.values()}
         assert LOOP_SCHEMA_NAME in schemas and "foxglove.Log" in schemas
         assert not list(rd.iter_messages(topics=[TIMING_TOPIC]))   # lockstep: no /timing
     return loop, meta, atts, events
