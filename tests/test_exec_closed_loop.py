@@ -39,7 +39,8 @@ def test_step_rise_time_matches_prediction(tmp_path: Path, ctrl: str, kp: float,
     ks = round(exp.params["t_step_s"] / b.ts_s)
     assert r[ks] - r[ks - 1] == pytest.approx(1.5)
     n = 600
-    meas = step_metrics(np.arange(n, dtype=np.float64) * b.ts_s, (y[ks:ks + n] - y[ks - 1]) / 1.5, 1.0)
+    t = np.arange(n, dtype=np.float64) * b.ts_s
+    meas = step_metrics(t, (y[ks:ks + n] - y[ks - 1]) / 1.5, 1.0)
     pred = _prediction(b, ctrl, kp, ki)
     assert meas.rise_s == pytest.approx(pred["rise_s"], rel=0.02)
 
