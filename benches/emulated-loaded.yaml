@@ -6,14 +6,15 @@ name: emulated-loaded
 description: loaded stage (resonance 1616 -> 1415 Hz, designs/stage-loaded.yaml) with hysteresis, noise and 16-bit converters; ideal link
 ts_s: 5.0e-5
 pacing: lockstep
-box:
+box:                        # the ADC/DAC box and its link (drivers/config.py, docs/drivers.md)
   backend: can
-  cycle: compact            # compact: the command doubles as SYNC | canopen: SYNC, command, sample
+  cycle: compact            # compact: the command doubles as SYNC | canopen: command, SYNC, sample
   node_id: 1
-  can: {interface: virtual, channel: hil-bench, fd: false, bitrate_bps: 1000000}
-  link: {stands_for: ideal}
+  can: {interface: virtual, channel: hil-bench, fd: false}
+  link: {stands_for: ideal, delay_samples: 0}   # ideal: no bus time, as the paper's dSPACE board
   timeout_s: 0.01
   heartbeat_timeout_s: 1.0
+  heartbeat_period_s: 0.1
   dac: {min_v: 0.0, max_v: 10.0, bits: 16}
   adc: {min_v: 0.0, max_v: 10.0, bits: 16}
 emulator:                   # the stage's physics (drivers/emulator, docs/emulator.md)
@@ -24,7 +25,7 @@ emulator:                   # the stage's physics (drivers/emulator, docs/emulat
   hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
     enabled: true
     model: bouc-wen         # bouc-wen | prandtl-ishlinskii
-    parameters: {alpha: 0.1635, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
+    parameters: {alpha: 0.172, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
     substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
   noise: {enabled: true, rms_nm: 2.07}                 # sensor resolution of the paper
   dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}

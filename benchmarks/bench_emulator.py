@@ -18,6 +18,8 @@ import numpy as np
 from drivers.emulator import EmulatorConfig, StageModel, emulator_config_from_bench
 from drivers.emulator.calibration import (
     PAPER_OPEN_LOOP_WIDTH_100HZ_PCT,
+    hysteresis_width,
+    open_loop_triangle,
     open_loop_width,
 )
 from hil.bench import load_bench
@@ -74,6 +76,13 @@ def main() -> None:
           f"ratio {w100 / PAPER_OPEN_LOOP_WIDTH_100HZ_PCT:.3f})")
     print(f"    1 Hz: {w1:6.2f} %")
     print(f"  100 Hz linear plant alone (lag + one sample): {w100_lin:6.2f} %")
+    # the executive's `hysteresis` experiment: 40 um peak to peak about 25 um (5 .. 45 um)
+    g0 = cfg.plant.dc_gain()
+    lo_v, hi_v = (x * cfg.plant.sensor_v_per_um / g0 for x in (5.0, 45.0))
+    for f, periods in ((100.0, 3), (1.0, 1)):
+        r, y = open_loop_triangle(cfg, ts, f, periods=periods, lo_v=lo_v, hi_v=hi_v)
+        print(f"  {f:5.0f} Hz, 5 .. 45 um (hil experiment 'hysteresis'): "
+              f"{hysteresis_width(r, y):6.2f} %")
     print(f"  ({time.perf_counter() - t0:.2f} s)")
 
 

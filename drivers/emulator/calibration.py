@@ -35,7 +35,7 @@ def open_loop_triangle(
     ts_s: float,
     freq_hz: float,
     periods: int = 2,
-    settle_periods: int = 1,
+    settle_periods: int = 5,
     lo_v: float | None = None,
     hi_v: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

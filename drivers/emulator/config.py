@@ -9,7 +9,7 @@ nonlinearity and the noise at once, whatever the sub-sections say)::
       seed: 1
       ideal: false
       hysteresis: {enabled: true, model: bouc-wen, substeps: 0,
-                   parameters: {alpha: 0.1635, beta: 0.1, gamma: 0.1}}
+                   parameters: {alpha: 0.172, beta: 0.1, gamma: 0.1}}
       noise: {enabled: true, rms_nm: 2.07}          # or rms_v
       dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
       adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
@@ -37,7 +37,7 @@ HYSTERESIS_MODELS = ("bouc-wen", "prandtl-ishlinskii")
 PAPER_RESOLUTION_NM = 2.07
 
 #: default Bouc-Wen parameters, calibrated for h/H ~ 21.8 % at 100 Hz open loop
-DEFAULT_BOUC_WEN = {"alpha": 0.1635, "beta": 0.1, "gamma": 0.1}
+DEFAULT_BOUC_WEN = {"alpha": 0.172, "beta": 0.1, "gamma": 0.1}
 #: default Prandtl-Ishlinskii operators (thresholds V, weights), same calibration target
 DEFAULT_PI = {
     "w0": 0.82,
