@@ -31,6 +31,9 @@ from hil.errors import BoxError, LinkError
 #: first word of the line the emulator prints when it is on the bus
 READY = "emulator-ready"
 
+#: the ``hil`` console script's entry, for ``python -c`` (works without the script on PATH)
+_HIL_MAIN = "import sys; from hil.cli import main; sys.exit(main())"
+
 #: how long a child emulator may take to start (imports, plant discretisation), s
 START_TIMEOUT_S = 60.0
 
@@ -97,7 +100,7 @@ class EmulatorProcess:
 
     def start(self) -> None:
         """Start the child and wait for its ready line."""
-        cmd = [sys.executable, "-m", "hil.cli", "emulator", "--bench", str(self.bench_path)]
+        cmd = [sys.executable, "-c", _HIL_MAIN, "emulator", "--bench", str(self.bench_path)]
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True)
         assert self.proc.stdout is not None

@@ -1,0 +1,135 @@
+"""One contract suite over every box backend: in-process virtual, a process on udp_multicast,
+socketcan vcan0 (where the machine has it).
+
+The far end is always the stage emulator (every nonlinearity and the noise
+off, so the numbers are exact); a sniffer on the same bus checks the frames
+themselves against the protocol.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import can
+import pytest
+from drivers_support import PLANT, bench_file, free_udp_port, has_vcan0, udp_changes
+
+import drivers
+from drivers import codec
+from drivers.base import Box
+from hil.bench import load_bench
+from hil.errors import BenchError
+from hil.plant import load_plant
+
+G0 = load_plant(PLANT).dc_gain()
+
+
+def _changes(backend: str, cycle: str, tmp: Path) -> dict[str, Any]:
+    base: dict[str, Any] = {"box": {"cycle": cycle, "sync_counter": cycle == "canopen"},
+                            "emulator": {"ideal": True}}
+    if backend == "inprocess":
+        base["box"]["can"] = {"channel": f"contract-{cycle}-{tmp.name}"}
+        return base
+    if backend == "udp":
+        ch = udp_changes(free_udp_port())
+        ch["box"].update(base["box"])
+        ch["emulator"].update(base["emulator"])
+        return ch
+    if not has_vcan0():
+        pytest.skip("no SocketCAN vcan0 on this machine (this kernel has no vcan)")
+    return {"box": {**base["box"], "can": {"interface": "socketcan", "channel": "vcan0",
+                                           "fd": False, "bitrate_bps": 1000000}},
+            "emulator": {"run": "process", "ideal": True}, "ts_s": 4.0e-4}
+
+
+def _sniffer(bench_box: dict[str, Any]) -> can.BusABC:
+    c = bench_box["can"]
+    if c["interface"] == "virtual":
+        return can.Bus(interface="virtual", channel=c["channel"])   # a standard virtual bus
+    if c["interface"] == "udp_multicast":
+        return can.Bus(interface="udp_multicast", channel=c["channel"], **c.get("options", {}))
+    return can.Bus(interface="socketcan", channel=c["channel"])
+
+
+def _drain(reader: can.BufferedReader) -> list[can.Message]:
+    out = []
+    while (m := reader.get_message(0.3)) is not None:
+        out.append(m)
+    return out
+
+
+@pytest.mark.parametrize("cycle", ["compact", "canopen"])
+@pytest.mark.parametrize("backend", ["inprocess", "udp", "vcan0"])
+def test_box_contract(backend: str, cycle: str, tmp_path: Path) -> None:
+    bench = load_bench(bench_file(tmp_path, **_changes(backend, cycle, tmp_path)))
+    sniffer = _sniffer(bench.box)
+    reader = can.BufferedReader()
+    notifier = can.Notifier(sniffer, [reader], timeout=0.05)   # reads in its own thread
+    frames_per_cycle = 2 if cycle == "canopen" else 1
+    try:
+        box: Box = drivers.open_box(bench)
+        with box:
+            # configured: ranges, heartbeat seen, node operational
+            info = box.info
+            assert (info.dac_bits, info.adc_bits) == (16, 16)
+            assert (info.dac_min_v, info.dac_max_v) == (0.0, 10.0)
+            assert box.health().alive
+            # cycles answer their own sequence numbers, across the 16-bit wrap
+            n = 600
+            first = 0xFFFF - 300
+            samples = []
+            for k in range(n):
+                s = box.cycle(first + k, 4.0, box_timeout(bench))
+                assert s is not None, f"cycle {k}: no sample"
+                assert s.seq == (first + k) & 0xFFFF
+                samples.append(s)
+            # a cycle's sample is taken before its command acts; the stage settles at G(0) u
+            assert samples[0].volts == 0.0 < samples[1].volts
+            assert samples[-1].volts == pytest.approx(G0 * box.info.dac_volts(
+                box.info.dac_code(4.0)), abs=2 * 10.0 / 65535)
+            assert all(s.status == 0 for s in samples[1:])
+            # the split API gives the same protocol: write, sync, read
+            seq = (first + n) & 0xFFFF
+            box.write(seq, 4.0)
+            box.sync(seq)
+            s = box.read(seq, box_timeout(bench))
+            assert s is not None and s.seq == seq
+            assert s.volts == pytest.approx(samples[-1].volts, abs=2 * 10.0 / 65535)
+            h = box.health()
+            assert (h.late, h.lost, h.bad) == (0, 0, 0)
+            assert h.sent == 1 + (n + 1) * frames_per_cycle      # NMT start + the cycles
+            assert h.received >= n + 1 + 1                          # samples + heartbeat(s)
+        frames = _drain(reader)
+    finally:
+        notifier.stop()
+        sniffer.shutdown()
+    node = bench.box["node_id"]
+    cmds = [m for m in frames if m.arbitration_id == codec.COMMAND_BASE + node]
+    syncs = [m for m in frames if m.arbitration_id == codec.SYNC_ID]
+    smp = [m for m in frames if m.arbitration_id == codec.SAMPLE_BASE + node]
+    hbs = [m for m in frames if m.arbitration_id == codec.HEARTBEAT_BASE + node]
+    nmt = [m for m in frames if m.arbitration_id == codec.NMT_ID]
+    assert [codec.decode_nmt(m.data) for m in nmt] == [(codec.NmtCommand.START, node)]
+    assert hbs and codec.decode_heartbeat(hbs[-1].data) == codec.NmtState.OPERATIONAL
+    assert len(cmds) == n + 2                                  # cycles, split cycle, safe output
+    assert len(syncs) == (n + 2 if cycle == "canopen" else 0)
+    if cycle == "canopen":
+        assert codec.decode_sync(syncs[0].data) == codec.sync_counter(first)
+    # the last command is the safe output (limits.safe_v = 0 V -> code 0)
+    wire, _ = codec.decode_command(cmds[-1].data)
+    assert codec.wire_to_code(wire, 16) == box.info.dac_code(bench.limits.safe_v) == 0
+    # every sample on the wire answers a command's sequence
+    sent_seqs = {codec.decode_command(m.data)[1] for m in cmds}
+    assert {codec.decode_sample(m.data)[1] for m in smp} <= sent_seqs
+
+
+def box_timeout(bench: Any) -> float:
+    """The bench's sample timeout."""
+    return float(bench.box["timeout_s"])
+
+
+def test_open_box_names_unknown_backend(tmp_path: Path) -> None:
+    bench = load_bench(bench_file(tmp_path, box={"backend": "nosuchbox"}))
+    with pytest.raises(BenchError, match=r"key 'box.backend': expected one of 'can', got 'nosu"):
+        drivers.open_box(bench)
