@@ -104,7 +104,9 @@ def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
         if "frequency_response" not in rv.m:
             continue
         case = _case(rv)
-        pred = _pred_bandwidth(rv.run) if rv.run.controller != "open-loop" else {}
+        # the design's predictions are of the plant it was designed on, not of a loaded stage
+        pred = (_pred_bandwidth(rv.run)
+                if rv.run.controller != "open-loop" and not is_loaded(rv.run) else {})
         bandwidth.append({"case": case, "run_id": rv.run.run_id,
                           "bandwidth_hz": rv.m["frequency_response"]["bandwidth_hz"],
                           "peak_db": rv.m["frequency_response"]["peak_db"],

@@ -18,7 +18,9 @@ from hil import __version__
 from hil.errors import HilError
 
 #: subcommand modules, in the order ``hil --help`` lists them
-SUBCOMMANDS: tuple[str, ...] = ("design", "link", "emulator", "run", "metrics", "report", "compare")
+SUBCOMMANDS: tuple[str, ...] = (
+    "design", "link", "emulator", "run", "metrics", "report", "compare", "suite",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

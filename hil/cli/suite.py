@@ -1,0 +1,45 @@
+"""``hil suite``: the paper's section IV on the emulated bench, recorded and reported."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from hil.report import tables
+from hil.suite import check_paths, run_suite
+
+
+def _run(args: argparse.Namespace) -> int:
+    bench, loaded, designs = Path(args.bench), Path(args.loaded_bench), Path(args.designs)
+    check_paths(bench, loaded, designs)
+    res = run_suite(bench, loaded, designs, Path(args.out), Path(args.logs), quick=args.quick)
+    assert res.report is not None
+    import json
+
+    summary = json.loads(res.report.summary.read_text(encoding="utf-8"))
+    for title, header, rows in tables(summary):
+        print(f"\n{title}")
+        print("  ".join(header))
+        for r in rows:
+            print("  ".join(r))
+    print(f"\nreport: {res.report.html} and {res.report.markdown}")
+    return 1 if res.failed else 0
+
+
+def register(sub: Any) -> None:
+    """Add ``hil suite``."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "suite", help="run the paper's experiments on the emulated bench and report them")
+    p.add_argument("--bench", default="benches/emulated.yaml", metavar="FILE",
+                   help="bench file (default benches/emulated.yaml)")
+    p.add_argument("--loaded-bench", default="benches/emulated-loaded.yaml", metavar="FILE",
+                   help="bench of the loaded stage (default benches/emulated-loaded.yaml)")
+    p.add_argument("--designs", default="designs", metavar="DIR",
+                   help="where paper-pi.yaml and paper-pi-dpf.yaml are (default designs)")
+    p.add_argument("--out", default="reports/suite", metavar="DIR",
+                   help="report directory (default reports/suite)")
+    p.add_argument("--logs", default="logs", metavar="DIR",
+                   help="runs are recorded under DIR/suite-<UTC>/ (default logs)")
+    p.add_argument("--quick", action="store_true", help="short runs (tests, smoke checks)")
+    p.set_defaults(func=_run)

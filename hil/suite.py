@@ -1,0 +1,179 @@
+"""The paper's section IV on a bench: every experiment, recorded, then one report.
+
+``run_suite`` loads the paper's two designs (``designs/paper-pi.yaml``,
+``designs/paper-pi-dpf.yaml``; when a file is missing it builds the design from
+the paper's gains on ``designs/stage-paper.yaml`` and predicts it with the
+design module), runs on the bench
+
+* the bandwidth test (white noise) with PI, PI+DPF and open loop,
+* the 1.5 um step with PI and PI+DPF,
+* triangles at 1, 10, 50, 100, 150, 200 and 250 Hz with PI and PI+DPF,
+* hysteresis at 1 and 100 Hz with open loop, PI and PI+DPF,
+* on the loaded stage: bandwidth (PI+DPF, open loop), step and 100 Hz triangle (PI+DPF),
+
+records every run under one directory of ``logs/`` and writes the report
+(:mod:`hil.report`) from those logs alone. ``quick`` shortens the runs (fewer
+periods, shorter noise) for tests; the figures are then coarser.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hil import experiments, paper_values
+from hil.bench import Bench, load_bench
+from hil.designfile import Design, load_design
+from hil.errors import ConfigError
+from hil.plant import load_plant
+from hil.report import ReportFiles, review, write_report
+
+TRIANGLE_HZ = (1.0, 10.0, 50.0, 100.0, 150.0, 200.0, 250.0)
+HYSTERESIS_HZ = (1.0, 100.0)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of the suite."""
+
+    experiment: str
+    params: dict[str, Any]
+    controller: str
+    loaded: bool = False
+
+    @property
+    def title(self) -> str:
+        """Short description for the progress line."""
+        f = self.params.get("freq_hz")
+        where = " (loaded)" if self.loaded else ""
+        return f"{self.experiment}{f' {f:g} Hz' if f else ''} {self.controller}{where}"
+
+
+def _cycles(f: float, quick: bool) -> tuple[int, int]:
+    """(cycles, settle_cycles) of a triangle at ``f`` Hz."""
+    if quick:
+        return (1, 1) if f < 50 else (2, 1)
+    return (2, 1) if f < 5 else (5, 1) if f < 50 else (10, 2)
+
+
+def jobs(quick: bool = False) -> list[Job]:
+    """The suite's runs, in order."""
+    noise = {"duration_s": 1.0 if quick else 4.0}
+    out = [Job("bandwidth", noise, c) for c in ("pi", "pi+dpf", "open-loop")]
+    out += [Job("step", {}, c) for c in ("pi", "pi+dpf")]
+    for f in TRIANGLE_HZ:
+        cyc, settle = _cycles(f, quick)
+        for c in ("pi", "pi+dpf"):
+            out.append(Job("triangle", {"freq_hz": f, "cycles": cyc, "settle_cycles": settle},
+                           c))
+    for f in HYSTERESIS_HZ:
+        cyc, settle = (1, 1) if (quick or f < 5) else (5, 2)
+        for c in ("open-loop", "pi", "pi+dpf"):
+            out.append(Job("hysteresis", {"freq_hz": f, "cycles": cyc,
+                                          "settle_cycles": settle}, c))
+    out += [Job("bandwidth", noise, c, loaded=True) for c in ("pi+dpf", "open-loop")]
+    out.append(Job("step", {}, "pi+dpf", loaded=True))
+    cyc, settle = _cycles(100.0, quick)
+    out.append(Job("triangle", {"freq_hz": 100.0, "cycles": cyc, "settle_cycles": settle},
+                   "pi+dpf", loaded=True))
+    return out
+
+
+def _paper_design(kind: str, root: Path, bench: Bench) -> tuple[Design, str]:
+    """The paper's design from the paper's gains, predicted by the design module."""
+    from hil.predict_ct import predict_continuous
+    from hil.predict_dt import BenchTiming, predict_discrete
+
+    plant = load_plant(root / "designs" / "stage-paper.yaml")
+    gains = paper_values.GAINS[kind]
+    g, tau = gains.get("g", 0.0), gains.get("tau_s", 0.0)
+    kp, ki = gains["kp"], gains["ki"]
+    sections: dict[str, Any] = {"pi": {"kp": kp, "ki": ki, "chosen_by": "given"}}
+    if g:
+        sections["dpf"] = {"tau_s": tau, "g": g}
+    sections["predictions"] = {
+        "continuous": predict_continuous(plant, g, tau, kp, ki),
+        "discrete": predict_discrete(plant, g, tau, kp, ki, BenchTiming.from_bench(bench)),
+    }
+    return (Design(plant=plant, sections=sections, source=f"<paper {kind} gains>"),
+            f"{kind}: the paper's gains on designs/stage-paper.yaml (design file missing)")
+
+
+def load_designs(design_dir: Path, bench: Bench) -> tuple[dict[str, Design], list[str]]:
+    """{'pi': Design, 'pi+dpf': Design} and notes on where each came from."""
+    designs: dict[str, Design] = {}
+    notes: list[str] = []
+    for kind, name in (("pi", "paper-pi.yaml"), ("pi+dpf", "paper-pi-dpf.yaml")):
+        p = design_dir / name
+        if p.exists():
+            designs[kind] = load_design(p)
+            notes.append(f"{kind}: {p}")
+        else:
+            designs[kind], note = _paper_design(kind, design_dir.parent, bench)
+            notes.append(note)
+    return designs, notes
+
+
+@dataclass
+class SuiteResult:
+    """What the suite ran and wrote."""
+
+    logs: list[Path] = field(default_factory=list)
+    failed: list[str] = field(default_factory=list)
+    report: ReportFiles | None = None
+    wall_s: float = 0.0
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def run_suite(bench_path: Path, loaded_bench_path: Path, design_dir: Path, out: Path,
+              logs_root: Path = Path("logs"), quick: bool = False,
+              progress: Callable[[str], None] = _stderr) -> SuiteResult:
+    """Run every job, record it under ``logs_root/suite-<UTC>/`` and write the report."""
+    t0 = time.perf_counter()
+    bench = load_bench(bench_path)
+    loaded = load_bench(loaded_bench_path)
+    designs, notes = load_designs(design_dir, bench)
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
+    logs = logs_root / f"suite-{stamp}{'-quick' if quick else ''}"
+    logs.mkdir(parents=True, exist_ok=True)
+    from hil import executive
+
+    res = SuiteResult()
+    todo = jobs(quick)
+    for i, job in enumerate(todo, 1):
+        exp = experiments.make(job.experiment, job.params)
+        design = designs["pi" if job.controller == "open-loop" else job.controller]
+        tj = time.perf_counter()
+        rr = executive.run(loaded if job.loaded else bench, design, exp, job.controller,
+                           logs_dir=logs, seed=1)
+        res.logs.append(rr.path)
+        status = "ok" if rr.exit_code == 0 else f"STOPPED: {rr.stop_reason}"
+        if rr.exit_code != 0:
+            res.failed.append(f"{job.title}: {rr.stop_reason}")
+        progress(f"[{i:2d}/{len(todo)}] {job.title:34s} {exp.total_s:6.3f} s simulated in "
+                 f"{time.perf_counter() - tj:5.2f} s  {status}")
+    notes = [f"bench {bench.source} (loaded: {loaded.source})",
+             f"designs: {'; '.join(notes)}", f"logs: {logs}",
+             "quick mode: short runs, coarse figures" if quick else "full durations"]
+    notes += [f"stopped early: {f}" for f in res.failed]
+    progress(f"writing the report from {len(res.logs)} logs into {out}")
+    res.report = write_report(review(res.logs), out,
+                              title="The paper's section IV on the emulated bench", notes=notes)
+    res.wall_s = time.perf_counter() - t0
+    progress(f"done in {res.wall_s:.1f} s: {res.report.html}")
+    return res
+
+
+def check_paths(*paths: Path) -> None:
+    """A ConfigError naming the first path that does not exist."""
+    for p in paths:
+        if not p.exists():
+            raise ConfigError(f"{p}: no such file")
