@@ -500,44 +500,68 @@ def best_in_region(model: FreqModel, region: Region, peak_db_max: float = 1.0,
     A grid over the region's bounding box is scored in one vectorised pass
     (bandwidth, peak); the best candidates are verified one by one (direct
     margins, optional stability) until one passes; the search then zooms
-    around it ``rounds`` times.
+    around it ``rounds`` times. See :func:`best_point` for several loops at once.
 
     Raises
     ------
     DesignError
         When no point of the region meets the peak limit.
     """
-    kp_lo, kp_hi, _, ki_hi = region.bbox()
+    return best_point([(model, region)], peak_db_max, stability, n, rounds)
+
+
+def best_point(loops: list[tuple[FreqModel, Region]], peak_db_max: float = 1.0,
+               stability: Callable[[float, float], bool] | None = None,
+               n: int = 41, rounds: int = 4) -> Choice:
+    """The PI point that maximises the *smallest* bandwidth over several loops.
+
+    Every loop must hold its region's margins (checked directly) and keep its
+    peak under ``peak_db_max``; ``stability(kp, ki)`` confirms the survivor.
+    The returned margins and peak are the worst over the loops.
+
+    Raises
+    ------
+    DesignError
+        When no point meets every condition.
+    """
+    boxes = np.array([r.bbox() for _, r in loops])
+    kp_lo, kp_hi = float(boxes[:, 0].max()), float(boxes[:, 1].min())
+    ki_hi = float(boxes[:, 3].min())
     if not (kp_hi > kp_lo and ki_hi > 0):
         raise DesignError("the margin region is empty: relax --gm-db / --pm-deg")
     best: Choice | None = None
     lo = np.array([kp_lo, 0.0])
     hi = np.array([kp_hi, ki_hi])
     evaluated = 0
-    for _ in range(rounds):
+    for rnd in range(rounds):
         kk, ii = np.meshgrid(np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))
         kp_c, ki_c = kk.ravel(), ii.ravel()
-        keep = region.contains(kp_c, ki_c)
+        keep = np.ones(kp_c.size, dtype=bool)
+        for _, reg in loops:
+            keep &= reg.contains(kp_c, ki_c)
         kp_c, ki_c = kp_c[keep], ki_c[keep]
         if kp_c.size:
-            bw, pk = batch_closed_loop(model, kp_c, ki_c)
+            bw = np.full(kp_c.size, np.inf)
+            pk = np.full(kp_c.size, -np.inf)
+            for mod, _ in loops:
+                b1, p1 = batch_closed_loop(mod, kp_c, ki_c)
+                bw, pk = np.minimum(bw, b1), np.maximum(pk, p1)
             evaluated += kp_c.size
-            order = np.argsort(-bw)
-            for j in order[:200]:
+            for j in np.argsort(-bw)[:200]:
                 if pk[j] > peak_db_max:
                     continue
                 if best is not None and bw[j] <= best.bandwidth_hz * 2 * np.pi:
                     break
-                res = inside(float(kp_c[j]), float(ki_c[j]), region, model, stability)
-                if res.ok:
-                    bw_x = bandwidth(model, res.kp, res.ki)
-                    best = Choice(res.kp, res.ki, bw_x / (2 * np.pi),
-                                  peak_db(model, res.kp, res.ki), res.margins, evaluated)
+                cand = _verify(loops, float(kp_c[j]), float(ki_c[j]), peak_db_max, stability,
+                               evaluated)
+                if cand is not None:
+                    best = cand
                     break
         if best is None:
-            if _ == 0:
+            if rnd == 0:
                 raise DesignError(
-                    f"no point of the region keeps the resonant peak under {peak_db_max} dB")
+                    f"no point of the region keeps the resonant peak under {peak_db_max} dB "
+                    "with the margins met")
             break
         span = (hi - lo) / (n - 1) * 3
         centre = np.array([best.kp, best.ki])
@@ -545,3 +569,27 @@ def best_in_region(model: FreqModel, region: Region, peak_db_max: float = 1.0,
         hi = np.minimum(centre + span, [kp_hi, ki_hi])
     assert best is not None
     return Choice(best.kp, best.ki, best.bandwidth_hz, best.peak_db, best.margins, evaluated)
+
+
+def _verify(loops: list[tuple[FreqModel, Region]], kp: float, ki: float, peak_db_max: float,
+            stability: Callable[[float, float], bool] | None, evaluated: int) -> Choice | None:
+    """Direct check of one candidate on every loop; its worst figures, or None."""
+    bws, pks, ms = [], [], []
+    for mod, reg in loops:
+        res = inside(kp, ki, reg, mod)
+        if not res.ok:
+            return None
+        pk = peak_db(mod, kp, ki)
+        if pk > peak_db_max:
+            return None
+        bws.append(bandwidth(mod, kp, ki))
+        pks.append(pk)
+        ms.append(res.margins)
+    if stability is not None and not stability(kp, ki):
+        return None
+    worst = min(ms, key=lambda m: (m.gm_db - 0.0) / 6.0 + m.pm_deg / 60.0)
+    gm = min(ms, key=lambda m: m.gm_db)
+    pm = min(ms, key=lambda m: m.pm_deg)
+    margins = Margins(gm.gm_db, gm.w_pc, pm.pm_deg, pm.w_gc,
+                      worst.phase_crossings, worst.gain_crossings)
+    return Choice(kp, ki, min(bws) / (2 * np.pi), max(pks), margins, evaluated)

@@ -20,7 +20,7 @@ recurrence run forward, and the margins are those of the loop gain
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -63,6 +63,20 @@ class Zoh:
     gamma: NDArray[np.float64]
     h: NDArray[np.float64]
     j: float
+    _modal: list[tuple[CArr, CArr] | None] = field(default_factory=list, repr=False,
+                                                   compare=False)
+
+    def modal(self) -> tuple[CArr, CArr] | None:
+        """Poles and residues of ``H (zI - Phi)^-1 Gamma`` (None if Phi is near defective)."""
+        if not self._modal:
+            lam, vec = np.linalg.eig(self.phi)
+            if np.linalg.cond(vec) < 1e8:
+                res = (self.h @ vec) * np.linalg.solve(vec, self.gamma.astype(complex))
+                self._modal.append((np.asarray(lam, np.complex128),
+                                    np.asarray(res, np.complex128)))
+            else:
+                self._modal.append(None)
+        return self._modal[0]
 
 
 def zoh(plant: Plant, ts_s: float) -> Zoh:
@@ -80,7 +94,17 @@ def _taps(g: float, tau_s: float, timing: BenchTiming) -> DelayTaps | None:
 
 
 def zoh_response(zd: Zoh, z: CArr) -> CArr:
-    """``H (zI - Phi)^-1 Gamma + J z^-1`` at ``z``: command held from SYNC k to sample at k+1."""
+    """``H (zI - Phi)^-1 Gamma + J z^-1`` at ``z``: command held from SYNC k to sample at k+1.
+
+    Evaluated in modal form (``Phi = V diag(lam) V^-1``) when ``V`` is well conditioned,
+    else by one linear solve per point.
+    """
+    z = np.asarray(z, dtype=np.complex128)
+    md = zd.modal()
+    if md is not None:
+        lam, res = md
+        out = (res[None, :] / (z[:, None] - lam[None, :])).sum(axis=1)
+        return np.asarray(out + zd.j / z, dtype=np.complex128)
     n = zd.phi.shape[0]
     mats = z[:, None, None] * np.eye(n)[None, :, :] - zd.phi[None, :, :]
     rhs = np.broadcast_to(zd.gamma, (z.size, n))[..., None].astype(complex)
@@ -89,14 +113,14 @@ def zoh_response(zd: Zoh, z: CArr) -> CArr:
 
 
 def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
-                   n: int = 4000) -> FreqModel:
+                   n: int = 4000, zd: Zoh | None = None) -> FreqModel:
     """The sampled outer loop as a :class:`~hil.locus.FreqModel` on ``(0, pi/Ts]``.
 
     ``P(z) = Gd / (1 - Gd Fd)`` with ``Gd = z^-(1+d) G_zoh(z)`` and
     ``Fd = g (1 - sum_i taps[i] z^-(first+i))``; ``I(z) = Ts/2 (z+1)/(z-1)``.
     """
     ts = timing.ts_s
-    zd = zoh(plant, ts)
+    zd = zd if zd is not None else zoh(plant, ts)
     taps = _taps(g, tau_s, timing)
     fir = taps.as_fir() if taps is not None else np.zeros(1)
     delay = 1 + timing.link_delay_samples
@@ -156,7 +180,7 @@ class ClosedLoop:
 
 
 def closed_loop(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
-                timing: BenchTiming) -> ClosedLoop:
+                timing: BenchTiming, zd: Zoh | None = None) -> ClosedLoop:
     """Build the sampled closed loop's state matrices (see the module notes).
 
     State: plant ``x_k`` (n), commands ``u_{k-1} .. u_{k-1-d(-1)}``, outputs
@@ -164,7 +188,7 @@ def closed_loop(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     and ``e_{k-1}``.
     """
     ts = timing.ts_s
-    zd = zoh(plant, ts)
+    zd = zd if zd is not None else zoh(plant, ts)
     n = zd.phi.shape[0]
     d = timing.link_delay_samples
     extra = 1 if zd.j != 0.0 else 0  # biproper: y_k sees the command held before SYNC k

@@ -1,0 +1,219 @@
+"""``hil design joint``: tune g, tau, kp and ki together for the sampled loop.
+
+Goal: the largest discrete-time -3 dB bandwidth (the *smallest* over the plants
+given, e.g. the nominal and the loaded stage) with, on every plant at once and
+for the loop exactly as the bench runs it (:mod:`hil.predict_dt`):
+``GM >= gm_db``, ``PM >= pm_deg`` (margins of the discrete loop gain) and a
+closed-loop peak ``<= peak_db``. Every candidate that is accepted is confirmed
+stable by the eigenvalues of the sampled closed loop *and* by the rightmost
+root of the continuous PI+DPF DDE (:func:`hil.roots.rightmost_roots`).
+
+Method: for a given ``(g, tau)`` the best ``(kp, ki)`` comes from the margin
+regions of the discrete loci (:func:`hil.locus.best_point`, vectorised). The
+outer ``(g, tau)`` search is a coarse grid, then Nelder-Mead from the best
+grid points, then a final check of the winner on the full-resolution models.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from hil.errors import DesignError
+from hil.locus import Choice, best_point, margin_region
+from hil.plant import Plant
+from hil.predict_ct import closed_loop_dde, predict_continuous, spectral_abscissa
+from hil.predict_dt import BenchTiming, Zoh, closed_loop, discrete_model, predict_discrete, zoh
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """Constraints and search settings of the joint design."""
+
+    gm_db: float = 6.0
+    pm_deg: float = 60.0
+    peak_db: float = 1.0
+    g_range: tuple[float, float] = (0.0, 1.2)
+    tau_samples: tuple[float, float] = (1.0, 16.0)
+    grid: tuple[int, int] = (5, 7)
+    starts: int = 2
+    max_evals: int = 30
+    freq_points: int = 800
+    pi_grid: int = 21
+    pi_rounds: int = 3
+
+
+@dataclass
+class JointResult:
+    """The joint design and its evidence."""
+
+    g: float
+    tau_s: float
+    kp: float
+    ki: float
+    bandwidth_hz: float
+    per_plant: list[dict[str, Any]]
+    active: list[str]
+    evaluations: int
+    seconds: float
+    baseline: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for JSON and the design file."""
+        return {"g": self.g, "tau_s": self.tau_s, "kp": self.kp, "ki": self.ki,
+                "bandwidth_hz": self.bandwidth_hz, "per_plant": self.per_plant,
+                "active_constraints": self.active, "evaluations": self.evaluations,
+                "seconds": self.seconds, "baseline": self.baseline}
+
+
+def is_stable(plants: list[Plant], g: float, tau_s: float, kp: float, ki: float,
+              timing: BenchTiming, zohs: list[Zoh] | None = None) -> bool:
+    """Sampled loop (eigenvalues) and continuous loop (rightmost root) stable on every plant."""
+    zl: list[Zoh | None] = list(zohs) if zohs is not None else [None] * len(plants)
+    for p, zd in zip(plants, zl, strict=True):
+        if closed_loop(p, g, tau_s, kp, ki, timing, zd).spectral_radius() >= 1.0:
+            return False
+    for p in plants:
+        if spectral_abscissa(closed_loop_dde(p, g, tau_s, kp, ki)) >= 0.0:
+            return False
+    return True
+
+
+def tune_pi(plants: list[Plant], g: float, tau_s: float, timing: BenchTiming,
+            spec: JointSpec, freq_points: int | None = None,
+            zohs: list[Zoh] | None = None) -> Choice | None:
+    """Best ``(kp, ki)`` for a fixed DPF on every plant at once, or None when infeasible."""
+    nf = freq_points or spec.freq_points
+    zl = zohs if zohs is not None else [zoh(p, timing.ts_s) for p in plants]
+    try:
+        loops = []
+        for p, zd in zip(plants, zl, strict=True):
+            m = discrete_model(p, g, tau_s, timing, n=nf, zd=zd)
+            loops.append((m, margin_region(m, spec.gm_db, spec.pm_deg, n=300)))
+
+        def stab(kp: float, ki: float) -> bool:
+            return is_stable(plants, g, tau_s, kp, ki, timing, zl)
+
+        return best_point(loops, spec.peak_db, stab, n=spec.pi_grid, rounds=spec.pi_rounds)
+    except DesignError:
+        return None
+
+
+def _active(per_plant: list[dict[str, Any]], spec: JointSpec) -> list[str]:
+    out = []
+    for pp in per_plant:
+        d = pp["discrete"]
+        if d["gm_db"] - spec.gm_db < 0.15:
+            out.append(f"GM {d['gm_db']:.2f} dB on {pp['plant']}")
+        if d["pm_deg"] - spec.pm_deg < 1.0:
+            out.append(f"PM {d['pm_deg']:.1f} deg on {pp['plant']}")
+        if spec.peak_db - d["peak_db"] < 0.1:
+            out.append(f"peak {d['peak_db']:.2f} dB on {pp['plant']}")
+    return out
+
+
+def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | None = None,
+                 baseline: dict[str, float] | None = None) -> JointResult:
+    """Search g, tau, kp, ki for the largest worst-case discrete bandwidth.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        The plants the design must hold on (nominal first).
+    timing : BenchTiming
+        The bench's Ts, interpolation order and link delay.
+    spec : JointSpec, optional
+        Constraints and search settings.
+    baseline : dict, optional
+        ``{g, tau_s, kp, ki}`` of a reference design (the paper's), whose
+        discrete bandwidth on ``plants[0]`` is reported beside ours.
+
+    Returns
+    -------
+    JointResult
+
+    Raises
+    ------
+    DesignError
+        When no point of the search box meets the constraints.
+    """
+    sp = spec or JointSpec()
+    t0 = time.perf_counter()
+    ts = timing.ts_s
+    evals = 0
+    zohs = [zoh(p, ts) for p in plants]
+    cache: dict[tuple[float, float], Choice | None] = {}
+
+    def evaluate(g: float, tau_n: float) -> Choice | None:
+        nonlocal evals
+        key = (round(g, 6), round(tau_n, 5))
+        if key not in cache:
+            evals += 1
+            cache[key] = tune_pi(plants, g, tau_n * ts, timing, sp, zohs=zohs)
+        return cache[key]
+
+    g_lo, g_hi = sp.g_range
+    t_lo, t_hi = sp.tau_samples
+    pts = [(float(g), float(t)) for g in np.linspace(g_lo, g_hi, sp.grid[0])
+           for t in np.linspace(t_lo, t_hi, sp.grid[1])]
+    scored = []
+    for g, t in pts:
+        c = evaluate(g, t)
+        if c is not None:
+            scored.append((c.bandwidth_hz, g, t))
+    if not scored:
+        raise DesignError("joint design: no (g, tau, kp, ki) in the search box meets the "
+                          f"GM >= {sp.gm_db} dB, PM >= {sp.pm_deg} deg, peak <= {sp.peak_db} dB "
+                          "constraints on every plant")
+    scored.sort(reverse=True)
+    span = np.array([g_hi - g_lo, t_hi - t_lo])
+    base = np.array([g_lo, t_lo])
+
+    def objective(v: np.ndarray) -> float:
+        g, t = base + np.clip(v, 0.0, 1.0) * span
+        c = evaluate(float(g), float(t))
+        return 0.0 if c is None else -c.bandwidth_hz
+
+    step = np.array([1.0 / (sp.grid[0] - 1), 1.0 / (sp.grid[1] - 1)])
+    for _, g, t in scored[:sp.starts]:
+        v0 = (np.array([g, t]) - base) / span
+        simplex = np.array([v0, v0 + np.array([step[0] / 2, 0.0]),
+                            v0 + np.array([0.0, step[1] / 2])])
+        minimize(objective, v0, method="Nelder-Mead",
+                 options={"initial_simplex": simplex, "maxfev": sp.max_evals,
+                          "xatol": 1e-3, "fatol": 0.5})
+    feasible = [(c.bandwidth_hz, k) for k, c in cache.items() if c is not None]
+    feasible.sort(reverse=True)
+    # final confirmation on the full-resolution models, best first
+    for _, (g, t) in feasible[:5]:
+        tau_s = t * ts
+        c = tune_pi(plants, g, tau_s, timing, sp, freq_points=4000, zohs=zohs)
+        if c is None:
+            continue
+        per: list[dict[str, Any]] = []
+        for p in plants:
+            per.append({"plant": p.name,
+                        "discrete": predict_discrete(p, g, tau_s, c.kp, c.ki, timing),
+                        "continuous": predict_continuous(p, g, tau_s, c.kp, c.ki)})
+        ok = all(pp["discrete"]["stable"] and pp["continuous"]["stable"] for pp in per)
+        ok &= all(pp["discrete"]["gm_db"] >= sp.gm_db - 1e-6
+                  and pp["discrete"]["pm_deg"] >= sp.pm_deg - 1e-6
+                  and pp["discrete"]["peak_db"] <= sp.peak_db + 1e-6 for pp in per)
+        if not ok:
+            continue
+        bw = min(pp["discrete"]["bandwidth_hz"] for pp in per)
+        res = JointResult(g=g, tau_s=tau_s, kp=c.kp, ki=c.ki, bandwidth_hz=bw, per_plant=per,
+                          active=_active(per, sp), evaluations=evals,
+                          seconds=time.perf_counter() - t0)
+        if baseline is not None:
+            bd = predict_discrete(plants[0], baseline["g"], baseline["tau_s"],
+                                  baseline["kp"], baseline["ki"], timing)
+            res.baseline = {**baseline, "discrete": bd,
+                            "ratio": bw / bd["bandwidth_hz"]}
+        res.seconds = time.perf_counter() - t0
+        return res
+    raise DesignError("joint design: the best candidates failed the full-resolution check")
