@@ -80,9 +80,9 @@ def main() -> None:
     g0 = cfg.plant.dc_gain()
     lo_v, hi_v = (x * cfg.plant.sensor_v_per_um / g0 for x in (5.0, 45.0))
     for f, periods in ((100.0, 3), (1.0, 1)):
-        r, y = open_loop_triangle(cfg, ts, f, periods=periods, lo_v=lo_v, hi_v=hi_v)
+        r_um, y_um = open_loop_triangle(cfg, ts, f, periods=periods, lo_v=lo_v, hi_v=hi_v)
         print(f"  {f:5.0f} Hz, 5 .. 45 um (hil experiment 'hysteresis'): "
-              f"{hysteresis_width(r, y):6.2f} %")
+              f"{hysteresis_width(r_um, y_um):6.2f} %")
     print(f"  ({time.perf_counter() - t0:.2f} s)")
 
 

@@ -122,4 +122,28 @@ def test_hysteresis_from_bench_section_and_switch() -> None:
     assert model.plant_input_v == 5.0
     on = StageModel(cfg.with_effects(hysteresis=True), TS)
     on.sample_and_apply_volts(5.0)
-    assert on.plant_input_v < 5.0 - 0.5
+    assert abs(on.plant_input_v - 5.0) > 0.2
+    raw = emulator_config({**data, "hysteresis": {"unit_small_signal": False}}, "b.yaml", ROOT)
+    assert raw.hysteresis.gain == 1.0
+    m_raw = StageModel(raw, TS)
+    m_raw.sample_and_apply_volts(5.0)
+    assert m_raw.plant_input_v < 5.0 - 0.5          # v = u - h, h > 0 on the way up
+
+
+@pytest.mark.parametrize("model", ["bouc-wen", "prandtl-ishlinskii"])
+def test_small_signal_slope_after_a_reversal_is_one(model: str) -> None:
+    """unit_small_signal: small signals about an operating point see the identified G."""
+    cfg = emulator_config({"plant": "designs/stage-paper.yaml",
+                           "hysteresis": {"model": model}}, "b.yaml", ROOT)
+    hc = cfg.hysteresis
+    p = hc.parameters
+    hyst = (BoucWen(BoucWenParams(p["alpha"], p["beta"], p["gamma"]), gain=hc.gain)
+            if model == "bouc-wen"
+            else PrandtlIshlinskii(p["w0"], p["thresholds"], p["weights"], gain=hc.gain))
+    for u in np.linspace(0.0, 8.0, 81):
+        hyst.apply(float(u))
+    v0 = hyst.apply(8.0)
+    v1 = hyst.apply(8.0 - 1e-4)                 # reversal, then a small step down
+    assert (v0 - v1) / 1e-4 == pytest.approx(1.0, rel=1e-3)
+    # while the large-signal slope over the sweep is not 1 (the loop is there)
+    assert v0 / 8.0 != pytest.approx(1.0, rel=0.02)

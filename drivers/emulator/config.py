@@ -8,7 +8,7 @@ nonlinearity and the noise at once, whatever the sub-sections say)::
       plant: ../designs/stage-paper.yaml   # relative to the bench file
       seed: 1
       ideal: false
-      hysteresis: {enabled: true, model: bouc-wen, substeps: 0,
+      hysteresis: {enabled: true, model: bouc-wen, substeps: 0, unit_small_signal: true,
                    parameters: {alpha: 0.172, beta: 0.1, gamma: 0.1}}
       noise: {enabled: true, rms_nm: 2.07}          # or rms_v
       dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
@@ -54,6 +54,21 @@ class HysteresisConfig:
     model: str = "bouc-wen"
     parameters: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_BOUC_WEN))
     substeps: int = 0
+    #: scale the plant input so that the slope right after a reversal is 1 (small signals
+    #: see the identified G); false: v = u - h as it comes
+    unit_small_signal: bool = True
+
+    @property
+    def gain(self) -> float:
+        """The plant-input scale (1 / small-signal slope after a reversal, or 1)."""
+        if not self.unit_small_signal:
+            return 1.0
+        p = self.parameters
+        if self.model == "bouc-wen":
+            return 1.0 / (1.0 - float(p["alpha"]))
+        slope = float(p["w0"]) + sum(
+            float(w) for r, w in zip(p["thresholds"], p["weights"], strict=True) if r == 0.0)
+        return 1.0 / slope
 
 
 @dataclass(frozen=True)
@@ -166,11 +181,12 @@ def _hysteresis(sec: yamlio.Section) -> HysteresisConfig:
     enabled = sec.boolean("enabled", True)
     model = sec.string("model", "bouc-wen", choices=HYSTERESIS_MODELS)
     substeps = sec.integer("substeps", 0, lo=0)
+    unit = sec.boolean("unit_small_signal", True)
     default = DEFAULT_BOUC_WEN if model == "bouc-wen" else DEFAULT_PI
     par = sec.section("parameters", dict(default))
     params: dict[str, Any]
     if model == "bouc-wen":
-        alpha = par.number("alpha", default["alpha"], nonneg=True, hi=1.0)
+        alpha = par.number("alpha", default["alpha"], nonneg=True, hi=0.95)
         beta = par.number("beta", default["beta"], positive=True)
         gamma = par.number("gamma", default["gamma"])
         if abs(gamma) > beta:
@@ -186,9 +202,13 @@ def _hysteresis(sec: yamlio.Section) -> HysteresisConfig:
             if r < 0.0:
                 raise par.fail(f"thresholds[{i}]", "a threshold >= 0 V", r)
         params = {"w0": w0, "thresholds": thr, "weights": wts}
+        slope = w0 + sum(w for r, w in zip(thr, wts, strict=True) if r == 0.0)
+        if unit and slope <= 0.0:
+            raise par.fail("w0", "w0 (+ zero-threshold weights) > 0 with unit_small_signal", w0)
     par.check_unknown()
     sec.check_unknown()
-    return HysteresisConfig(enabled=enabled, model=model, parameters=params, substeps=substeps)
+    return HysteresisConfig(enabled=enabled, model=model, parameters=params, substeps=substeps,
+                            unit_small_signal=unit)
 
 
 def _noise(sec: yamlio.Section, plant: Plant) -> NoiseConfig:

@@ -19,6 +19,13 @@ while ``h`` keeps its sign ``sigma`` the Bouc-Wen law is linear in ``h``::
 so :class:`BoucWen` integrates each jump in closed form (one ``exp``, and a
 ``log`` where ``h`` crosses zero). ``substeps >= 1`` integrates the jump by
 that many classical Runge-Kutta steps instead (a check on the closed form).
+
+``gain`` scales the plant input. With ``beta = gamma`` the Bouc-Wen slope
+``dh/du`` right after any reversal is ``alpha``, so ``gain = 1 / (1 - alpha)``
+makes small signals about any operating point see exactly the identified G(s)
+(the paper identified G with a 100 mV excitation, the small-signal stage);
+for Prandtl-Ishlinskii the slope after a reversal is ``w0`` plus the weights
+of zero-threshold plays.
 """
 
 from __future__ import annotations
@@ -44,9 +51,10 @@ class BoucWenParams:
 class BoucWen:
     """Bouc-Wen hysteresis state ``h`` (volts), advanced per input jump."""
 
-    def __init__(self, params: BoucWenParams, substeps: int = 0) -> None:
+    def __init__(self, params: BoucWenParams, substeps: int = 0, gain: float = 1.0) -> None:
         self.params = params
         self.substeps = substeps
+        self.gain = gain
         self.h = 0.0
         self._u = 0.0
 
@@ -56,7 +64,7 @@ class BoucWen:
         self._u = 0.0
 
     def apply(self, u: float) -> float:
-        """Move the input to ``u`` (volts); return the plant input ``v = u - h``."""
+        """Move the input to ``u`` (volts); return the plant input ``v = gain (u - h)``."""
         du = u - self._u
         if du != 0.0:
             self._u = u
@@ -64,7 +72,7 @@ class BoucWen:
                 self.h = self._rk4(self.h, du)
             else:
                 self.h = self._exact(self.h, du)
-        return u - self.h
+        return self.gain * (u - self.h)
 
     # ------------------------------------------------------------ closed form
     def _exact(self, h: float, du: float) -> float:
@@ -110,13 +118,14 @@ class BoucWen:
 
 
 class PrandtlIshlinskii:
-    """Prandtl-Ishlinskii hysteresis: ``h = u - (w0 u + sum_i w_i play_{r_i}(u))``.
-
-    Defined so that the plant input ``v = u - h`` is the classical PI output
-    ``w0 u + sum_i w_i F_{r_i}[u]``. Thresholds ``r_i >= 0`` in volts.
+    """Prandtl-Ishlinskii hysteresis: the plant input is
+    ``v = gain (w0 u + sum_i w_i F_{r_i}[u])`` (play operators, thresholds ``r_i >= 0`` V);
+    ``h = u - v / gain``.
     """
 
-    def __init__(self, w0: float, thresholds: list[float], weights: list[float]) -> None:
+    def __init__(self, w0: float, thresholds: list[float], weights: list[float],
+                 gain: float = 1.0) -> None:
+        self.gain = gain
         self.w0 = w0
         self.thresholds = list(thresholds)
         self.weights = list(weights)
@@ -131,9 +140,9 @@ class PrandtlIshlinskii:
         self.h = 0.0
 
     def apply(self, u: float) -> float:
-        """Move the input to ``u`` (volts); return the plant input ``v = u - h``."""
+        """Move the input to ``u`` (volts); return the plant input ``v``."""
         if u == self._u:
-            return u - self.h
+            return self.gain * (u - self.h)
         self._u = u
         out = self.w0 * u
         plays = self._plays
@@ -146,4 +155,4 @@ class PrandtlIshlinskii:
             plays[i] = z
             out += self.weights[i] * z
         self.h = u - out
-        return out
+        return self.gain * out

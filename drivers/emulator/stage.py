@@ -3,7 +3,7 @@
 One call of :meth:`StageModel.sample_and_apply` is one SYNC::
 
     y_k  = C x_k (+ D v_{k-1})          sampled NOW, + noise, -> ADC code
-    u_k  = DAC(code) -> amplifier (limits, slew) -> v_k = u_k - h(u_k)  (hysteresis)
+    u_k  = DAC(code) -> amplifier (limits, slew) -> v_k = c (u_k - h(u_k))  (hysteresis)
     x_{k+1} = Phi x_k + Gamma v_k       v_k held for one Ts (ZOH)
 
 ``Phi = e^{A Ts}`` and ``Gamma = int_0^Ts e^{A t} dt B`` come once from
@@ -155,11 +155,11 @@ class StageModel:
             if hc.model == "bouc-wen":
                 self._hyst = BoucWen(
                     BoucWenParams(float(p["alpha"]), float(p["beta"]), float(p["gamma"])),
-                    substeps=hc.substeps,
+                    substeps=hc.substeps, gain=hc.gain,
                 )
             else:
                 self._hyst = PrandtlIshlinskii(
-                    float(p["w0"]), list(p["thresholds"]), list(p["weights"]))
+                    float(p["w0"]), list(p["thresholds"]), list(p["weights"]), gain=hc.gain)
         # noise
         self._noise_rms = cfg.noise.rms_v if cfg.noise.enabled else 0.0
         # faults handled here: sensor freeze
@@ -212,7 +212,7 @@ class StageModel:
 
     @property
     def plant_input_v(self) -> float:
-        """What the linear plant sees now: amplifier output minus the hysteresis."""
+        """What the linear plant sees now: ``c (u - h)`` (amplifier output, hysteresis)."""
         return self._v
 
     def dac_volts(self, code: int) -> float:
