@@ -124,6 +124,10 @@ def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
                       "rise_s": s["rise_s"], "settling_s": s["settling_s"],
                       "overshoot_pct": s["overshoot_pct"], "paper_rise_s": sp.get("rise_s"),
                       "paper_settling_s": sp.get("settling_s")})
+    order = {c: i for i, c in enumerate(("pi", "pi+dpf", "open-loop", "pi loaded",
+                                         "pi+dpf loaded", "open-loop loaded"))}
+    bandwidth.sort(key=lambda b: (order.get(b["case"], 9), b["run_id"]))
+    steps.sort(key=lambda b: (order.get(b["case"], 9), b["run_id"]))
     return {"table_i": table_i, "table_ii": table_ii, "bandwidth": bandwidth, "step": steps,
             "reductions_100hz": _reductions(table_i, table_ii),
             "runs": [rv.m for rv in reviewed]}

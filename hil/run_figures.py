@@ -213,9 +213,15 @@ def fig_hysteresis(runs: Sequence[Run]) -> Png | None:
                 i0, i1 = metrics.window(run)
                 p = round(1 / (f * run.ts_s))
                 n = ((i1 - i0) // p) * p
-                ax.plot(run.col("r_um")[i0: i0 + n], run.col("y_um")[i0: i0 + n],
-                        color=_colour(run), lw=0.6)
-                ax.set_title(f"{label(run)}, {f:g} Hz: h/H = {h.width_pct:.2f} %", fontsize=8)
+                r, y = run.col("r_um")[i0: i0 + n], run.col("y_um")[i0: i0 + n]
+                hl = metrics.hysteresis(run, lag_removed=True)
+                k = metrics.best_shift(r, y, p).k_star
+                ax.plot(r, y, color=_colour(run), lw=0.7, label="y(r)")
+                ax.plot(np.roll(r, k), y, color="k", lw=0.5, alpha=0.6,
+                        label=f"y(r(t - k*Ts)), k* = {k}")
+                ax.set_title(f"{label(run)}, {f:g} Hz: h/H = {h.width_pct:.2f} % "
+                             f"({hl.width_pct:.2f} % lag removed)", fontsize=7)
+                ax.legend(fontsize=6, loc="upper left")
             ax.set_xlabel("reference (um)", fontsize=8)
             ax.set_ylabel("position (um)", fontsize=8)
             ax.tick_params(labelsize=7)

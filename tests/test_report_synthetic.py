@@ -1,0 +1,118 @@
+"""`hil report`, `hil compare` and `hil metrics` on synthetic logs with known figures."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from logfixtures import triangle, write_run
+
+from hil.cli import main
+
+TS = 5e-5
+
+
+def _tri_run(d: Path, name: str, f: float, ctl: str, lag: int, err: float,
+             experiment: str = "triangle") -> Path:
+    p = round(1 / (f * TS))
+    pre = p  # one settle period before the window
+    n = pre + 3 * p
+    r = triangle(n, p, 10.0, 20.0)
+    y = triangle(n, p, 10.0, 20.0, shift=lag) + err * np.sin(6 * np.pi * np.arange(n) / p)
+    return write_run(d / f"{name}.mcap", r, y, experiment=experiment, controller=ctl,
+                     params={"kind": "triangle", "freq_hz": f, "pp_um": 10.0,
+                             "t_start_s": pre * TS, "duration_s": 3 * p * TS})
+
+
+def _step_run(d: Path, ctl: str) -> Path:
+    n = 600
+    t = np.arange(n) * TS
+    t_step = 100 * TS
+    r = np.where(t >= t_step, 21.5, 20.0)
+    tau = 2e-4  # first order: rise 10-90 % = tau ln 9
+    y = 20.0 + 1.5 * np.where(t >= t_step, 1 - np.exp(-(t - t_step) / tau), 0.0)
+    return write_run(d / f"step-{ctl}.mcap", r, y, experiment="step", controller=ctl,
+                     params={"kind": "step", "step_um": 1.5, "t_step_s": t_step,
+                             "t_start_s": 0.0, "duration_s": n * TS})
+
+
+@pytest.fixture()
+def logs(tmp_path: Path) -> dict[str, Path]:
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    _tri_run(a, "t100-pi", 100.0, "pi", 30, 0.4)
+    _tri_run(b, "t100-dpf", 100.0, "pi+dpf", 9, 0.1)
+    _tri_run(a, "t10-pi", 10.0, "pi", 40, 0.05)
+    _tri_run(b, "t10-dpf", 10.0, "pi+dpf", 12, 0.02)
+    _tri_run(b, "h100-dpf", 100.0, "pi+dpf", 9, 0.1, experiment="hysteresis")
+    _step_run(b, "pi+dpf")
+    return {"a": a, "b": b}
+
+
+def test_report_tables_hold_the_known_figures(logs: dict[str, Path], tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "rep"
+    rc = main(["report", str(logs["a"]), str(logs["b"] / "*.mcap"), "--out", str(out)])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    rows = {r["freq_hz"]: r for r in s["table_i"]}
+    # known answers: e_m = err / pp, e_rms = err / sqrt(2) / pp, k* = the lag
+    assert rows[100.0]["pi"]["k_star"] == 30 and rows[100.0]["pi+dpf"]["k_star"] == 9
+    assert rows[100.0]["pi"]["e_m_pct"] == pytest.approx(4.0, rel=1e-9)
+    assert rows[100.0]["pi+dpf"]["e_rms_pct"] == pytest.approx(1.0 / np.sqrt(2), rel=1e-9)
+    assert rows[10.0]["pi"]["e_m_pct"] == pytest.approx(0.5, rel=1e-6)
+    assert rows[1.0]["pi"] is None and rows[1.0]["paper"]["pi"] == [0.3406, 0.0601]
+    assert s["reductions_100hz"]["e_m_vs_pi"] == pytest.approx(75.0, rel=1e-9)
+    st = s["step"][0]
+    assert st["rise_s"] == pytest.approx(2e-4 * np.log(9), abs=3e-6)
+    assert st["settling_s"] == pytest.approx(2e-4 * np.log(50), abs=3e-6)
+    assert st["paper_rise_s"] == 0.84e-3
+    t2 = {r["freq_hz"]: r for r in s["table_ii"]}
+    assert t2[100.0]["pi+dpf"]["width_pct"] > 0 and t2[100.0]["paper"]["pi+dpf"] == 1.4249
+    md = (out / "report.md").read_text()
+    assert "| 100 | 4 | 8.536 |" in md
+    for png in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    page = (out / "report.html").read_text()
+    imgs = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)
+    assert len(imgs) >= 4
+    assert "src=\"http" not in page and "<link" not in page  # self-contained
+
+
+def test_compare_gives_reductions(logs: dict[str, Path],
+                                  capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["compare", str(logs["a"]), str(logs["b"]), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    by_f = {r["freq_hz"]: r for r in rows}
+    assert set(by_f) == {10.0, 100.0}
+    fig = by_f[100.0]["figures"]["e_m %"]
+    assert fig["a"] == pytest.approx(4.0) and fig["b"] == pytest.approx(1.0)
+    assert fig["change_pct"] == pytest.approx(75.0)
+    assert main(["compare", str(logs["a"] / "t100-pi.mcap"), str(logs["b"] / "t100-dpf.mcap")]) == 0
+    text = capsys.readouterr().out
+    assert "| triangle | 100 | e_m % | 4 | 1 | 75 |" in text
+
+
+def test_metrics_cli(logs: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["metrics", str(logs["a"] / "t100-pi.mcap"), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)["runs"][0]
+    assert m["tracking"]["k_star"] == 30 and m["kind"] == "triangle"
+    assert main(["metrics", str(logs["b"] / "step-pi+dpf.mcap")]) == 0
+    assert "rise 0.43" in capsys.readouterr().out
+
+
+def test_cli_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["metrics", str(tmp_path / "none.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "none.mcap: no such log file" in err
+    (tmp_path / "empty").mkdir()
+    assert main(["report", str(tmp_path / "empty")]) == 2
+    assert "no .mcap files there" in capsys.readouterr().err
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + b"\x01" * 5)
+    assert main(["compare", str(bad), str(bad)]) == 2
+    assert "bad.mcap: no metadata record 'hil.run'" in capsys.readouterr().err

@@ -1,0 +1,71 @@
+"""`hil suite --quick` on the emulated bench: the report's numbers come back from the logs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hil.cli import main
+from hil.report import review, summarise
+from hil.suite import jobs, run_suite
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[Path]]:
+    tmp = tmp_path_factory.mktemp("suite")
+    lines: list[str] = []
+    res = run_suite(ROOT / "benches/emulated.yaml", ROOT / "benches/emulated-loaded.yaml",
+                    ROOT / "designs", tmp / "report", logs_root=tmp / "logs", quick=True,
+                    progress=lines.append)
+    assert res.report is not None and not res.failed
+    assert len(lines) == len(jobs(quick=True)) + 2 and lines[0].startswith("[ 1/")
+    return tmp, res.report.summary, res.logs
+
+
+def _tables(s: dict) -> dict:
+    return {k: s[k] for k in ("table_i", "table_ii", "bandwidth", "step", "reductions_100hz")}
+
+
+def test_every_run_is_recorded_and_complete(suite: tuple[Path, Path, list[Path]]) -> None:
+    tmp, summary, logs = suite
+    assert len(logs) == len(jobs(quick=True))
+    assert all(p.parent.parent == tmp / "logs" and p.suffix == ".mcap" for p in logs)
+    s = json.loads(summary.read_text())
+    assert {m["stop_reason"] for m in s["runs"]} == {"completed"}
+    assert not any(m["truncated"] for m in s["runs"])
+
+
+def test_report_numbers_recomputed_from_the_logs_alone(
+        suite: tuple[Path, Path, list[Path]], tmp_path: Path) -> None:
+    _, summary, logs = suite
+    written = _tables(json.loads(summary.read_text()))
+    again = json.loads(json.dumps(_tables(summarise(review(logs)))))
+    assert again == written
+    # and through the CLI, from the log directory only
+    assert main(["report", str(logs[0].parent), "--out", str(tmp_path / "r2")]) == 0
+    via_cli = _tables(json.loads((tmp_path / "r2" / "summary.json").read_text()))
+    assert via_cli == written
+
+
+def test_figures_have_the_paper_shape(suite: tuple[Path, Path, list[Path]]) -> None:
+    _, summary, _ = suite
+    s = json.loads(summary.read_text())
+    bw = {b["case"]: b["bandwidth_hz"] for b in s["bandwidth"]}
+    assert bw["pi+dpf"] > 2.5 * bw["pi"]           # paper: 710 vs 168 Hz
+    t1 = {r["freq_hz"]: r for r in s["table_i"]}
+    for f in (50.0, 100.0, 250.0):
+        assert t1[f]["pi+dpf"]["e_m_pct"] < t1[f]["pi"]["e_m_pct"]
+    t2 = {r["freq_hz"]: r for r in s["table_ii"]}
+    assert 15.0 < t2[100.0]["open-loop"]["width_pct"] < 35.0  # paper: 21.8 %
+    assert (t2[100.0]["pi+dpf"]["width_lag_removed_pct"]
+            < t2[100.0]["pi"]["width_lag_removed_pct"])
+    steps = {x["case"]: x for x in s["step"]}
+    assert steps["pi+dpf"]["rise_s"] < steps["pi"]["rise_s"]
+    report_dir = summary.parent
+    names = {p.stem for p in report_dir.glob("*.png")}
+    assert {"fig09_bandwidth", "fig10_step", "fig11_tracking", "fig12_errors",
+            "fig13_hysteresis", "fig14_robustness"} <= names
