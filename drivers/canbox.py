@@ -239,17 +239,17 @@ class CanBox(Box):
         fast = isinstance(bus, FastVirtualBus)
         while True:
             if peer is not None:
+                # expiry is judged before the peer runs, so a stall of this thread past the
+                # deadline still gives the peer its turn to send what became due meanwhile
+                expired = deadline >= 0 and time.perf_counter() > deadline
                 more = peer.service()
                 msg = bus.recv_nowait() if fast else bus.recv(0.0)  # type: ignore[attr-defined]
                 if msg is None:
-                    if not more:
+                    if not more or expired:
                         self.lost += 1
                         return None
                     if deadline < 0:
                         deadline = time.perf_counter() + timeout_s
-                    elif time.perf_counter() > deadline:
-                        self.lost += 1
-                        return None
                     continue
             else:
                 if deadline < 0:
