@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -141,19 +139,21 @@ def test_sample_timeout_is_lost_not_a_hang(tmp_path: Path) -> None:
         box.read(0, -1.0)
 
 
-def _hil(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-c",
-                           "import sys; from hil.cli import main; sys.exit(main())", *args],
-                          capture_output=True, text=True, timeout=120)
+def _hil(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    from hil.cli import main
+
+    rc = main(list(args))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
 
 
-def test_cli_errors_are_one_line(tmp_path: Path) -> None:
+def test_cli_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = bench_file(tmp_path, "bad", box={"can": {"interface": "cannot"}})
-    r = _hil("link", "--bench", str(bad))
-    assert r.returncode == 2
-    assert r.stderr.startswith("hil: error: ") and "Traceback" not in r.stderr
-    assert "expected one of" in r.stderr and r.stderr.count("\n") == 1
+    rc, _, err = _hil(capsys, "link", "--bench", str(bad))
+    assert rc == 2
+    assert err.startswith("hil: error: ") and "Traceback" not in err
+    assert "expected one of" in err and err.count("\n") == 1
     virt = bench_file(tmp_path, "virt")
-    r = _hil("emulator", "--bench", str(virt))
-    assert r.returncode == 3 and "expected a bus between processes" in r.stderr
-    assert "Traceback" not in r.stderr
+    rc, _, err = _hil(capsys, "emulator", "--bench", str(virt))
+    assert rc == 3 and "expected a bus between processes" in err
+    assert "Traceback" not in err

@@ -12,8 +12,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -154,20 +152,23 @@ def test_ideal_link_has_no_bus_time() -> None:
     assert b.cycle_bits == 95 + 115
 
 
-def _hil(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-c",
-                           "import sys; from hil.cli import main; sys.exit(main())", *args],
-                          capture_output=True, text=True, timeout=120)
+def _hil(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    from hil.cli import main
+
+    rc = main(list(args))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
 
 
-def test_hil_link_json_and_exit_codes(tmp_path: Path) -> None:
-    r = _hil("link", "--bench", str(ROOT / "benches" / "emulated-can1m.yaml"), "--json")
-    assert r.returncode == 0, r.stderr
-    out = json.loads(r.stdout)
+def test_hil_link_json_and_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc, stdout, err = _hil(capsys, "link", "--bench", str(ROOT / "benches" / "emulated-can1m.yaml"),
+                           "--json")
+    assert rc == 0, err
+    out = json.loads(stdout)
     assert set(out) == {"cycle_bits", "cycle_s", "bus_load", "max_rate_hz", "fits"}
     assert out["cycle_bits"] == 275 and out["fits"] is True
     fast = bench_file(tmp_path, base="emulated-can1m.yaml", ts_s=5.0e-5)
-    r = _hil("link", "--bench", str(fast))
-    assert r.returncode == 1
-    assert "does NOT fit" in r.stdout and "fastest loop 3270 Hz" in r.stdout
-    assert "550.0 %" in r.stdout or "550.1 %" in r.stdout
+    rc, stdout, _ = _hil(capsys, "link", "--bench", str(fast))
+    assert rc == 1
+    assert "does NOT fit" in stdout and "fastest loop 3270 Hz" in stdout
+    assert "bus load 550.1 %" in stdout
