@@ -29,12 +29,16 @@ becomes 1378.5 Hz). Frequencies in the paper's scale ("paper Hz") are
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from hil.errors import DesignError
+from hil.locus import bandwidth, continuous_model, peak_db
 from hil.plant import Plant
+from hil.predict_ct import closed_loop_dde, spectral_abscissa
+from hil.predict_dt import BenchTiming, closed_loop, discrete_model
 
 #: the paper's unloaded and loaded resonance frequencies, Hz (section IV.D)
 PAPER_UNLOADED_HZ = 1616.0
@@ -146,3 +150,88 @@ def loaded_plant(plant: Plant) -> Plant:
 def paper_scale_hz(scale: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
     """A resonance scale expressed in the paper's Hz (1616 Hz = scale 1)."""
     return PAPER_UNLOADED_HZ * scale
+
+
+# ---------------------------------------------------------------- the sweep
+def _stable_at(plant: Plant, scale: float, g: float, tau_s: float, kp: float, ki: float,
+               timing: BenchTiming, kind: str) -> bool:
+    p = move_resonance(plant, scale)
+    if kind == "discrete":
+        return closed_loop(p, g, tau_s, kp, ki, timing).spectral_radius() < 1.0
+    return spectral_abscissa(closed_loop_dde(p, g, tau_s, kp, ki)) < 0.0
+
+
+def lowest_stable(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
+                  timing: BenchTiming, kind: str, scale_min: float = 0.05,
+                  tol: float = 1e-4) -> dict[str, float | None]:
+    """Smallest resonance scale that keeps the loop stable (``kind`` continuous|discrete).
+
+    Steps down from scale 1 by 0.02 to the first unstable scale, then bisects.
+    Assumes one stability boundary on the way down (the sweep rows show the rest).
+    """
+    if not _stable_at(plant, 1.0, g, tau_s, kp, ki, timing, kind):
+        return {"scale": None, "paper_hz": None, "model_hz": None}
+    hi, lo = 1.0, None
+    s = 1.0
+    while s > scale_min:
+        s = round(s - 0.02, 10)
+        if not _stable_at(plant, s, g, tau_s, kp, ki, timing, kind):
+            lo = s
+            break
+        hi = s
+    if lo is None:
+        return {"scale": None, "paper_hz": None, "model_hz": None}
+    while hi - lo > tol:
+        mid = 0.5 * (hi + lo)
+        if _stable_at(plant, mid, g, tau_s, kp, ki, timing, kind):
+            hi = mid
+        else:
+            lo = mid
+    res = resonance(plant)
+    return {"scale": hi, "paper_hz": PAPER_UNLOADED_HZ * hi, "model_hz": res.natural_hz * hi}
+
+
+def resonance_sweep(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
+                    timing: BenchTiming, scales: ArrayLike) -> dict[str, Any]:
+    """Predicted bandwidth and stability against the resonance (Fig. 14, "lowest allowable").
+
+    Parameters
+    ----------
+    plant : Plant
+        Nominal plant.
+    g, tau_s, kp, ki : float
+        The fixed PI+DPF design.
+    timing : BenchTiming
+        The bench, for the discrete loop.
+    scales : array_like
+        Resonance scales (1 = nominal), see :func:`move_resonance`.
+
+    Returns
+    -------
+    dict
+        ``rows`` (scale, paper_hz, model_hz, continuous/discrete bandwidth_hz, peak_db,
+        stable, spectral_abscissa) and ``lowest_stable`` per loop.
+    """
+    res = resonance(plant)
+    rows = []
+    for s in np.asarray(scales, dtype=float):
+        p = move_resonance(plant, float(s))
+        row: dict[str, Any] = {"scale": float(s), "paper_hz": PAPER_UNLOADED_HZ * float(s),
+                               "model_hz": res.natural_hz * float(s)}
+        for kind, model in (("continuous", continuous_model(p, g, tau_s)),
+                            ("discrete", discrete_model(p, g, tau_s, timing))):
+            if kind == "discrete":
+                rho = closed_loop(p, g, tau_s, kp, ki, timing).spectral_radius()
+                sa = float(np.log(max(rho, 1e-300)) / timing.ts_s)
+            else:
+                sa = spectral_abscissa(closed_loop_dde(p, g, tau_s, kp, ki))
+            row[kind] = {"bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
+                         "peak_db": peak_db(model, kp, ki), "stable": bool(sa < 0),
+                         "spectral_abscissa": sa}
+        rows.append(row)
+    return {"rows": rows,
+            "lowest_stable": {k: lowest_stable(plant, g, tau_s, kp, ki, timing, k)
+                              for k in ("continuous", "discrete")},
+            "resonance_definition": "natural frequency |p|/2pi of the most lightly damped "
+                                    "pole pair; paper Hz = 1616 * scale",
+            "nominal_model_hz": res.natural_hz}

@@ -1,0 +1,302 @@
+"""``hil design pi | check | sweep | joint``: the outer-loop PI design and the loop predictions."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil.bench import load_bench
+from hil.designfile import Design, load_design
+from hil.errors import ConfigError, DesignError
+from hil.locus import FreqModel, continuous_model, margin_region
+from hil.plant import Plant, load_plant
+from hil.predict_ct import PREDICTION_KEYS, closed_loop_dde, predict_continuous, spectral_abscissa
+from hil.predict_dt import BenchTiming, closed_loop, discrete_model, predict_discrete
+
+DEFAULT_BENCH = "benches/emulated.yaml"
+DEFAULT_LOADED = "designs/stage-loaded.yaml"
+#: the paper's gains (section III), the joint design's baseline
+PAPER_GAINS = {"g": 0.3292, "tau_s": 2.1721e-4, "kp": 0.3, "ki": 2800.0}
+
+
+# ---------------------------------------------------------------- helpers
+def clean(obj: Any) -> Any:
+    """Plain data for JSON/YAML: numpy scalars to Python, non-finite floats to None."""
+    if isinstance(obj, dict):
+        return {str(k): clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [clean(v) for v in obj]
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    return obj
+
+
+def _timing(bench_path: str | None) -> tuple[BenchTiming, str]:
+    path = bench_path or DEFAULT_BENCH
+    return BenchTiming.from_bench(load_bench(path)), path
+
+
+def _stability(kind: str, plant: Plant, g: float, tau_s: float,
+               timing: BenchTiming) -> Any:
+    def stable(kp: float, ki: float) -> bool:
+        if kind == "discrete":
+            return closed_loop(plant, g, tau_s, kp, ki, timing).spectral_radius() < 1.0
+        return spectral_abscissa(closed_loop_dde(plant, g, tau_s, kp, ki)) < 0.0
+    return stable
+
+
+def _model(kind: str, plant: Plant, g: float, tau_s: float, timing: BenchTiming) -> FreqModel:
+    if kind == "discrete":
+        return discrete_model(plant, g, tau_s, timing)
+    return continuous_model(plant, g, tau_s)
+
+
+def predictions(design: Design, timing: BenchTiming, bench_path: str) -> dict[str, Any]:
+    """``{"continuous": {...}, "discrete": {...}, "bench": path}`` for a design with PI gains."""
+    p, g, tau, kp, ki = design.plant, design.g, design.tau_s, design.kp, design.ki
+    ct = predict_continuous(p, g, tau, kp, ki)
+    dt = predict_discrete(p, g, tau, kp, ki, timing)
+    return {"continuous": {k: ct[k] for k in PREDICTION_KEYS},
+            "discrete": {k: dt[k] for k in PREDICTION_KEYS},
+            "bench": {"file": bench_path, "ts_s": timing.ts_s,
+                      "dpf_interp_order": timing.interp_order,
+                      "link_delay_samples": timing.link_delay_samples}}
+
+
+def _print_table(pred: dict[str, Any]) -> None:
+    print(f"{'':20s}{'continuous':>14s}{'discrete':>14s}")
+    for k in PREDICTION_KEYS:
+        row = []
+        for side in ("continuous", "discrete"):
+            v = pred[side][k]
+            if isinstance(v, bool) or v is None:
+                row.append(f"{v!s:>14s}")
+            elif k.endswith("_s"):
+                row.append(f"{v * 1e3:12.4f}ms")
+            else:
+                row.append(f"{v:14.4f}")
+        print(f"{k:20s}{''.join(row)}")
+
+
+def _emit(args: argparse.Namespace, data: dict[str, Any]) -> None:
+    print(json.dumps(clean(data), indent=2))
+
+
+# ---------------------------------------------------------------- pi
+def cmd_pi(args: argparse.Namespace) -> int:
+    """``hil design pi``."""
+    design = load_design(args.design)
+    if (args.kp is None) != (args.ki is None):
+        raise ConfigError("--kp and --ki: expected both (a point to check) or neither (auto)")
+    timing, bench_path = _timing(args.bench)
+    p, g, tau = design.plant, design.g, design.tau_s
+    model = _model(args.model, p, g, tau, timing)
+    region = margin_region(model, args.gm_db, args.pm_deg)
+    stab = _stability(args.model, p, g, tau, timing)
+    from hil.locus import best_in_region, inside
+
+    if args.kp is not None:
+        res = inside(args.kp, args.ki, region, model, stab)
+        if not res.ok:
+            raise DesignError(
+                f"{args.design}: (kp, ki) = ({args.kp:g}, {args.ki:g}) is not inside the "
+                f"{args.model} region GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg: "
+                f"locus test {'in' if res.in_region else 'out'}, GM {res.margins.gm_db:.2f} dB, "
+                f"PM {res.margins.pm_deg:.2f} deg, stable {res.stable}")
+        kp, ki, chosen = float(args.kp), float(args.ki), "given"
+        margins = res.margins
+    else:
+        c = best_in_region(model, region, args.peak_db, stab)
+        kp, ki, chosen, margins = c.kp, c.ki, "auto", c.margins
+    design.sections["pi"] = clean({
+        "kp": kp, "ki": ki, "gm_db_min": args.gm_db, "pm_deg_min": args.pm_deg,
+        "chosen_by": chosen, "model": args.model, "peak_db_max": args.peak_db,
+        "gm_db": margins.gm_db, "pm_deg": margins.pm_deg,
+        "region": {"w_c_hz": region.stability.w_c / (2 * np.pi),
+                   "gm_w_c_hz": region.gain.w_c / (2 * np.pi),
+                   "pm_w_c_hz": region.phase.w_c / (2 * np.pi)},
+    })
+    design.sections["predictions"] = clean(predictions(design, timing, bench_path))
+    design.save(args.design)
+    if args.plot:
+        from hil import design_figures as figs
+
+        figs.pi_figures(design, region, timing, Path(args.plot))
+    out = {"kp": kp, "ki": ki, "chosen_by": chosen, "model": args.model,
+           "gm_db": margins.gm_db, "pm_deg": margins.pm_deg,
+           "predictions": design.sections["predictions"]}
+    if args.json:
+        _emit(args, out)
+    else:
+        print(f"{args.design}: kp = {kp:.6g}, ki = {ki:.6g} ({chosen}, {args.model} region "
+              f"GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg)")
+        _print_table(design.sections["predictions"])
+    return 0
+
+
+# ---------------------------------------------------------------- check
+def cmd_check(args: argparse.Namespace) -> int:
+    """``hil design check``."""
+    design = load_design(args.design)
+    timing, bench_path = _timing(args.bench)
+    pred = predictions(design, timing, bench_path)
+    if args.write:
+        design.sections["predictions"] = clean(pred)
+        design.save(args.design)
+    if args.plot:
+        from hil import design_figures as figs
+
+        figs.check_figures(design, timing, Path(args.plot))
+    if args.json:
+        _emit(args, {"continuous": pred["continuous"], "discrete": pred["discrete"]})
+    else:
+        print(f"{args.design} on {bench_path} (Ts = {timing.ts_s * 1e6:g} us)")
+        _print_table(pred)
+    return 0
+
+
+# ---------------------------------------------------------------- sweep
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``hil design sweep``."""
+    from hil.variants import resonance_sweep
+
+    design = load_design(args.design)
+    timing, _ = _timing(args.bench)
+    res = resonance_sweep(design.plant, design.g, design.tau_s, design.kp, design.ki, timing,
+                          scales=np.arange(args.hi, args.lo - 1e-9, -args.step))
+    if args.plot:
+        from hil import design_figures as figs
+
+        figs.sweep_figure(res, Path(args.plot) / "bandwidth-vs-resonance.png")
+    if args.json:
+        _emit(args, res)
+    else:
+        print(f"{'scale':>7s}{'paper Hz':>10s}{'model Hz':>10s}{'ct bw Hz':>10s}{'ct pk dB':>9s}"
+              f"{'dt bw Hz':>10s}{'dt pk dB':>9s}  stable(ct,dt)")
+        for r in res["rows"]:
+            ct, dt = r["continuous"], r["discrete"]
+            print(f"{r['scale']:7.3f}{r['paper_hz']:10.0f}{r['model_hz']:10.1f}"
+                  f"{ct['bandwidth_hz']:10.1f}{ct['peak_db']:9.2f}{dt['bandwidth_hz']:10.1f}"
+                  f"{dt['peak_db']:9.2f}  {ct['stable']!s:>5s} {dt['stable']!s:>5s}")
+        for side in ("continuous", "discrete"):
+            low = res["lowest_stable"][side]
+            print(f"lowest stable resonance ({side}): {low['paper_hz']:.0f} paper-Hz "
+                  f"(model {low['model_hz']:.1f} Hz, scale {low['scale']:.4f})")
+        print("paper: 1000 Hz")
+    return 0
+
+
+# ---------------------------------------------------------------- joint
+def cmd_joint(args: argparse.Namespace) -> int:
+    """``hil design joint``."""
+    from hil.joint import JointSpec, joint_design
+    from hil.roots import dpf_rightmost
+
+    design = load_design(args.design)
+    loaded = load_plant(args.loaded)
+    timing, bench_path = _timing(args.bench)
+    spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db)
+    if args.quick:
+        spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db,
+                         grid=(3, 4), starts=1, max_evals=10)
+    res = joint_design([design.plant, loaded], timing, spec, baseline=PAPER_GAINS)
+    out = res.to_dict()
+    if args.out:
+        root = complex(dpf_rightmost(design.plant, res.g, res.tau_s)[0])
+        new = Design(plant=design.plant, sections={
+            "dpf": {"tau_s": res.tau_s, "g": res.g, "root": {"re": root.real, "im": root.imag},
+                    "residual": None, "rightmost_confirmed": True,
+                    "method": {"name": "joint", "plants": [design.plant.name, loaded.name],
+                               "gm_db_min": args.gm_db, "pm_deg_min": args.pm_deg,
+                               "peak_db_max": args.peak_db, "bench": bench_path}},
+            "pi": {"kp": res.kp, "ki": res.ki, "gm_db_min": args.gm_db,
+                   "pm_deg_min": args.pm_deg, "chosen_by": "joint", "model": "discrete",
+                   "peak_db_max": args.peak_db},
+        })
+        new.sections["predictions"] = predictions(new, timing, bench_path)
+        new.sections["joint"] = {k: out[k] for k in ("bandwidth_hz", "active_constraints",
+                                                     "evaluations", "seconds")}
+        new.sections["joint"]["baseline_ratio"] = res.baseline.get("ratio")
+        new.sections = clean(new.sections)
+        new.save(args.out)
+        if args.plot:
+            from hil import design_figures as figs
+
+            figs.check_figures(new, timing, Path(args.plot), prefix="joint-")
+    if args.json:
+        _emit(args, out)
+    else:
+        print(f"joint design on {', '.join(pp['plant'] for pp in res.per_plant)} "
+              f"({bench_path}, Ts = {timing.ts_s * 1e6:g} us): {res.seconds:.1f} s, "
+              f"{res.evaluations} (g, tau) evaluations")
+        print(f"  g = {res.g:.5g}, tau = {res.tau_s:.5g} s ({res.tau_s / timing.ts_s:.3f} "
+              f"samples), kp = {res.kp:.5g}, ki = {res.ki:.5g}")
+        for pp in res.per_plant:
+            d = pp["discrete"]
+            print(f"  {pp['plant']:14s} discrete bw {d['bandwidth_hz']:7.1f} Hz, peak "
+                  f"{d['peak_db']:5.2f} dB, GM {d['gm_db']:5.2f} dB, PM {d['pm_deg']:5.1f} deg")
+        b = res.baseline
+        print(f"  paper's gains: discrete bw {b['discrete']['bandwidth_hz']:.1f} Hz; "
+              f"ratio {b['ratio']:.2f}x (target >= 1.5x)")
+        print(f"  limited by: {', '.join(res.active) or 'the search box'}")
+    return 0
+
+
+# ---------------------------------------------------------------- parsers
+def register(sub: Any) -> None:
+    """Add ``pi``, ``check``, ``sweep`` and ``joint`` to ``hil design``."""
+    p = sub.add_parser("pi", help="choose PI gains inside the GM/PM region (Fig. 8)")
+    p.add_argument("--design", required=True, help="design file (read and updated)")
+    p.add_argument("--gm-db", type=float, default=6.0, help="gain margin asked, dB")
+    p.add_argument("--pm-deg", type=float, default=60.0, help="phase margin asked, deg")
+    p.add_argument("--kp", type=float, help="given proportional gain (with --ki)")
+    p.add_argument("--ki", type=float, help="given integral gain, 1/s (with --kp)")
+    p.add_argument("--peak-db", type=float, default=1.0,
+                   help="largest closed-loop resonant peak for the auto choice, dB")
+    p.add_argument("--model", choices=("continuous", "discrete"), default="continuous",
+                   help="which loop the region and the auto choice use")
+    p.add_argument("--bench", help=f"bench file for the discrete loop ({DEFAULT_BENCH})")
+    p.add_argument("--plot", metavar="DIR", help="write Fig. 4, 6, 7, 8 PNGs here")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_pi)
+
+    c = sub.add_parser("check", help="predict the closed loop, continuous and as the bench runs")
+    c.add_argument("--design", required=True)
+    c.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
+    c.add_argument("--write", action="store_true", help="record the predictions in the design")
+    c.add_argument("--plot", metavar="DIR", help="write closed-loop Bode and step PNGs here")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_check)
+
+    s = sub.add_parser("sweep", help="bandwidth against resonance, down to instability")
+    s.add_argument("--design", required=True)
+    s.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
+    s.add_argument("--hi", type=float, default=1.0, help="largest resonance scale")
+    s.add_argument("--lo", type=float, default=0.5, help="smallest resonance scale")
+    s.add_argument("--step", type=float, default=0.025, help="scale step")
+    s.add_argument("--plot", metavar="DIR")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_sweep)
+
+    j = sub.add_parser("joint", help="tune g, tau, kp, ki together for the sampled loop")
+    j.add_argument("--design", required=True, help="design file giving the nominal plant")
+    j.add_argument("--loaded", default=DEFAULT_LOADED, help="second plant to hold on")
+    j.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
+    j.add_argument("--gm-db", type=float, default=6.0)
+    j.add_argument("--pm-deg", type=float, default=60.0)
+    j.add_argument("--peak-db", type=float, default=1.0)
+    j.add_argument("--out", help="write the joint design file here")
+    j.add_argument("--quick", action="store_true", help="a coarse search (tests)")
+    j.add_argument("--plot", metavar="DIR")
+    j.add_argument("--json", action="store_true")
+    j.set_defaults(func=cmd_joint)
