@@ -95,6 +95,9 @@ class CanBox(Box):
         self.bad = 0
         self.last_heartbeat_ns: int | None = None
         self.nmt_state: int | None = None
+        self._fast = False
+        self._sync_plain = can.Message(arbitration_id=codec.SYNC_ID, is_extended_id=False,
+                                       is_fd=self._fd, bitrate_switch=self._fd, data=b"")
 
     @property
     def where(self) -> str:
@@ -115,6 +118,7 @@ class CanBox(Box):
             self.companion.__enter__()
         try:
             self._bus = open_bus(self.cfg, filters)
+            self._fast = isinstance(self._bus, FastVirtualBus)
         except BaseException:
             if self.companion is not None:
                 self.companion.__exit__(None, None, None)
@@ -206,9 +210,11 @@ class CanBox(Box):
         )
 
     def _sync_frame(self, seq: int) -> can.Message:
-        data = codec.SYNC.pack(codec.sync_counter(seq)) if self.cfg.sync_counter else b""
+        if not self.cfg.sync_counter:
+            return self._sync_plain      # always the same frame: no need to build it anew
         return can.Message(arbitration_id=codec.SYNC_ID, is_extended_id=False, is_fd=self._fd,
-                           bitrate_switch=self._fd, data=data, check=False)
+                           bitrate_switch=self._fd, data=codec.SYNC.pack(codec.sync_counter(seq)),
+                           check=False)
 
     def _write(self, seq: int, code: int) -> None:
         self._send(self._command(seq, code))
@@ -236,7 +242,7 @@ class CanBox(Box):
         peer = self.peer
         sample_id = self.ids.sample
         deadline = -1.0
-        fast = isinstance(bus, FastVirtualBus)
+        fast = self._fast
         while True:
             if peer is not None:
                 # expiry is judged before the peer runs, so a stall of this thread past the

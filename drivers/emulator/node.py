@@ -119,6 +119,7 @@ class EmulatorNode:
         self.wire_time_ns = round(wire * 1e9)
         self._initial_code = initial_code
         self._rng = random.Random(self.faults.seed)
+        self._frame_faults = self.faults.frame_faults
         self._reset_protocol()
 
     def _reset_protocol(self) -> None:
@@ -285,7 +286,7 @@ class EmulatorNode:
             check=False,
         )
         held, self._held = self._held, None
-        if f.frame_faults:
+        if self._frame_faults:
             self._faulty(msg, cycle)
         else:
             self._emit(msg)
