@@ -22,6 +22,7 @@ A bench file is YAML::
     realtime:
       overrun_policy: warn        # warn | stop
       max_overruns_in_row: 10
+      priority: 0                 # SCHED_FIFO priority of the loop thread (0: unchanged)
     dpf_interp_order: 1           # fractional delay: Lagrange order (1 = linear)
 
 The sections ``box`` and ``emulator`` belong to the drivers package, which
@@ -61,6 +62,7 @@ class Realtime:
 
     overrun_policy: str = "warn"
     max_overruns_in_row: int = 10
+    priority: int = 0
 
 
 @dataclass(frozen=True)
@@ -111,6 +113,7 @@ def bench_from_mapping(data: Any, source: str) -> Bench:
     realtime = Realtime(
         overrun_policy=rt.string("overrun_policy", "warn", choices=("warn", "stop")),
         max_overruns_in_row=rt.integer("max_overruns_in_row", 10, lo=1),
+        priority=min(rt.integer("priority", 0, lo=0), 99),
     )
     rt.check_unknown()
     box = sec.raw("box", expected="a mapping naming the box backend")

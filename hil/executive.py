@@ -35,9 +35,11 @@ import gc
 import importlib
 import json
 import math
+import os
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -55,8 +57,14 @@ from hil.loopschema import LoopFlags
 from hil.recorder import ERROR, INFO, WARNING, Recorder
 from hil.safety import MESSAGES, Limiter, SampleGuard, StopReason, stop_ramp
 
-#: real time: sleep until this long before a deadline, then spin
-SPIN_NS = 200_000
+#: real time: with more than this to a deadline, sleep (a blocking sleep also keeps a
+#: SCHED_FIFO thread under the kernel's RT throttling, 95 % of each second) ...
+SLEEP_MIN_NS = 25_000
+#: ... for the time left minus this (a sleep overshoots by ~25 us on this VM), then spin
+SLEEP_MARGIN_NS = 22_000
+#: real time: the interpreter's thread switch interval during the loop, s (default 5 ms:
+#: the recorder's writer thread could otherwise hold the GIL for 5 ms)
+SWITCH_INTERVAL_S = 2e-5
 #: real time: the first deadline is this long after the loop is ready
 LEAD_NS = 2_000_000
 #: heartbeat checked every this many steps
@@ -147,6 +155,31 @@ def _file_text(source: str, fallback: Any) -> bytes:
     if p.is_file():
         return p.read_bytes()
     return yamlio.dump(fallback).encode()
+
+
+@contextlib.contextmanager
+def _realtime_sched(priority: int, rec: Recorder) -> Iterator[None]:
+    """SCHED_FIFO at ``priority`` for the calling thread (if > 0 and allowed) and a short
+    thread switch interval; both restored on exit."""
+    old_switch = sys.getswitchinterval()
+    old: tuple[int, os.sched_param] | None = None
+    if priority > 0:
+        try:
+            old = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            rec.event(INFO, f"real time: loop thread SCHED_FIFO priority {priority}")
+        except (OSError, AttributeError) as exc:
+            old = None
+            rec.event(WARNING, f"real time: SCHED_FIFO priority {priority} refused ({exc});"
+                               " running at normal priority")
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(old_switch)
+        if old is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, old[0], old[1])
 
 
 @contextlib.contextmanager
@@ -255,7 +288,9 @@ def run(
         "link": link_text,
     }
     the_box = box if box is not None else _open_box(bench)
-    with Recorder(path, start_unix_ns, ts_ns) as rec:
+    prio = bench.realtime.priority if bench.pacing == "realtime" else 0
+    with Recorder(path, start_unix_ns, ts_ns, writer_priority=max(prio - 1, 1) if prio else 0
+                  ) as rec:
         rec.metadata("hil.run", meta)
         rec.attachment("design.yaml", "application/yaml",
                        _file_text(design.source, design.to_dict()))
@@ -265,7 +300,10 @@ def run(
                         f"{link_text}")
         t_wall = time.perf_counter()
         try:
-            with the_box as bx, _Signals() as sigs:
+            rt_ctx: contextlib.AbstractContextManager[None] = (
+                _realtime_sched(bench.realtime.priority, rec) if bench.pacing == "realtime"
+                else contextlib.nullcontext())
+            with the_box as bx, _Signals() as sigs, rt_ctx:
                 res = _loop(bx, bench, ctrl, spec, r_um, sens, rec, sigs, progress)
         except BoxError as exc:       # opening the box failed: nothing ran
             rec.event(ERROR, f"stop: box_error: {exc}")
@@ -341,9 +379,9 @@ def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any
         while k < n:
             if realtime:
                 deadline = t0 + k * ts_ns
-                now = mono()
-                if deadline - now > SPIN_NS:
-                    sleep((deadline - now - SPIN_NS) * 1e-9)
+                rem = deadline - mono()
+                if rem > SLEEP_MIN_NS:
+                    sleep((rem - SLEEP_MARGIN_NS) * 1e-9)
                 while mono() < deadline:
                     pass
                 t_start = mono()

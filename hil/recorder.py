@@ -133,15 +133,22 @@ class Recorder:
         Bound of the queue to the writer thread.
     threaded : bool
         False writes each chunk inline on the caller's thread (for comparison).
+    writer_priority : int
+        SCHED_FIFO priority of the writer thread (0: unchanged). A real-time loop at
+        SCHED_FIFO needs its writer at real-time priority too: a writer preempted by
+        ordinary processes while it holds the GIL would stall the loop (inversion).
     """
 
     def __init__(self, path: Path, start_unix_ns: int, ts_ns: int, chunk_steps: int = 1000,
-                 queue_chunks: int = 64, threaded: bool = True) -> None:
+                 queue_chunks: int = 64, threaded: bool = True,
+                 writer_priority: int = 0) -> None:
         self.path = Path(path)
         self.start_unix_ns = int(start_unix_ns)
         self.ts_ns = int(ts_ns)
         self.chunk_steps = int(chunk_steps)
         self.threaded = threaded
+        self.writer_priority = int(writer_priority)
+        self.writer_priority_error = ""   #: why the writer priority was refused, if it was
         self.backlog_max = 0           #: most batches ever waiting on the loop side
         self.messages = 0              #: messages handed to the writer
         self._loop: list[bytes] = []
@@ -294,6 +301,11 @@ class Recorder:
             self._backlog.pop(0)
 
     def _run(self) -> None:
+        if self.writer_priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.writer_priority))
+            except (OSError, AttributeError) as exc:
+                self.writer_priority_error = str(exc)
         while True:
             item = self._q.get()
             if item is None:

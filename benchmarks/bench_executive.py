@@ -1,0 +1,131 @@
+"""Executive benchmarks: lockstep speed (simulated / wall time) and real-time timing at 20 kHz.
+
+Run: ``.venv/bin/python benchmarks/bench_executive.py [--rt-seconds 10] [--skip-rt]``
+
+Printed, side by side in one run:
+1. per-step cost of the parts: box round trip (driver + virtual bus + emulator),
+   controller step, recorder (threaded vs inline: mean and worst call on the loop thread);
+2. lockstep runs through ``hil.executive.run`` with the recorder on: simulated / wall time
+   (target >= 1.5x real time at 20 kHz);
+3. a real-time run at 20 kHz: share of overruns, p50/p99/p99.9 lateness, compute time
+   (target <= 0.1 % overruns).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from exec_support import bench, paper_design  # type: ignore[import-not-found]  # noqa: E402
+
+from drivers import registry  # noqa: E402
+from hil.controllers import make_controller  # noqa: E402
+from hil.executive import run  # noqa: E402
+from hil.experiments import make  # noqa: E402
+from hil.logread import read_run  # noqa: E402
+from hil.recorder import Recorder, read_messages  # noqa: E402
+
+N = 100_000
+
+
+def parts(tmp: Path) -> None:
+    b = bench(tmp, "parts")
+    d = paper_design()
+    with registry.open_box(b) as box:
+        for k in range(2000):
+            box.cycle(k, 3.0, 0.01)
+        t = time.perf_counter()
+        for k in range(N):
+            box.cycle(k, 3.0 + 1e-4 * (k & 7), 0.01)
+        box_us = (time.perf_counter() - t) / N * 1e6
+    ctrl, _ = make_controller("pi+dpf", d, b.ts_s, 0.0, 10.0)
+    ys = np.random.default_rng(0).normal(3.0, 0.01, N).tolist()
+    t = time.perf_counter()
+    for y in ys:
+        ctrl.step(3.0, y)
+    ctrl_us = (time.perf_counter() - t) / N * 1e6
+    print(f"box round trip (driver + virtual bus + emulator): {box_us:6.2f} us/step")
+    print(f"controller PI+DPF step:                           {ctrl_us:6.2f} us/step")
+    for threaded in (True, False):
+        p = tmp / f"rec-{threaded}.mcap"
+        worst = 0
+        tot = 0
+        with Recorder(p, time.time_ns(), 50_000, threaded=threaded) as rec:
+            for k in range(N):
+                t0 = time.perf_counter_ns()
+                rec.loop(k, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0, 0)
+                rec.timing(k, k, 1, 2, 0)
+                dt = time.perf_counter_ns() - t0
+                tot += dt
+                worst = max(worst, dt)
+        n = sum(1 for t, _ in read_messages(p) if t == "/loop")
+        print(f"recorder /loop + /timing, {'writer thread' if threaded else 'inline       '}:"
+              f"  mean {tot / N / 1e3:5.2f} us/step, worst call {worst / 1e3:8.1f} us, "
+              f"{n}/{N} messages read back")
+
+
+def lockstep(tmp: Path) -> None:
+    b = bench(tmp, "ls")
+    d = paper_design()
+    for ctrl in ("pi+dpf", "pi", "open-loop"):
+        exp = make("bandwidth", {"duration_s": 5.0})
+        res = run(b, d, exp, ctrl, out=tmp / f"ls-{ctrl}.mcap")
+        print(f"lockstep {ctrl:9s}: {res.steps} steps, {res.sim_s:.2f} s simulated in "
+              f"{res.wall_s:.2f} s wall = {res.sim_s / res.wall_s:.2f}x real time "
+              f"({res.wall_s / res.steps * 1e6:.1f} us/step), recorder backlog max "
+              f"{res.recorder_backlog_max}  [target >= 1.5x]")
+
+
+def realtime(tmp: Path, seconds: float, priority: int) -> None:
+    b = bench(tmp, f"rt{priority}", pacing="realtime", realtime={"priority": priority})
+    d = paper_design()
+    exp = make("bandwidth", {"duration_s": seconds})
+    res = run(b, d, exp, "pi+dpf", out=tmp / f"rt{priority}.mcap")
+    with open("/proc/loadavg") as f:
+        load = f.read().split()[0]
+    print(f"real time, realtime.priority = {priority} "
+          f"({'SCHED_FIFO' if priority else 'normal scheduling'}), load average {load}:")
+    tm = read_run(res.path).timing
+    assert tm is not None
+    late = tm["lateness_ns"] / 1e3
+    comp = tm["compute_ns"] / 1e3
+    n = late.size
+    print(f"real time 20 kHz, {seconds:g} s ({n} steps): overruns {res.overruns} = "
+          f"{100 * res.overruns / n:.3f} %  [target <= 0.1 %]")
+    print(f"  lateness us: p50 {np.percentile(late, 50):.1f}  p99 {np.percentile(late, 99):.1f}"
+          f"  p99.9 {np.percentile(late, 99.9):.1f}  max {late.max():.0f}")
+    print(f"  compute  us: p50 {np.percentile(comp, 50):.1f}  p99 {np.percentile(comp, 99):.1f}"
+          f"  p99.9 {np.percentile(comp, 99.9):.1f}  max {comp.max():.0f}")
+    print(f"  steps later than Ts/2: {int(np.sum(late > 25))}, recorder backlog max "
+          f"{res.recorder_backlog_max}, gc during loop: disabled+frozen")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rt-seconds", type=float, default=10.0)
+    ap.add_argument("--skip-rt", action="store_true")
+    ap.add_argument("--priority", type=int, default=10,
+                    help="bench realtime.priority (SCHED_FIFO) of the main real-time run")
+    a = ap.parse_args()
+    gc.collect()
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        parts(tmp)
+        lockstep(tmp)
+        if not a.skip_rt:
+            realtime(tmp, a.rt_seconds, a.priority)
+            if a.priority:
+                realtime(tmp, min(a.rt_seconds, 3.0), 0)
+
+
+if __name__ == "__main__":
+    main()
