@@ -25,7 +25,7 @@ emulator:                   # the stage's physics (drivers/emulator, docs/emulat
   hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
     enabled: true
     model: bouc-wen         # bouc-wen | prandtl-ishlinskii
-    parameters: {alpha: 0.172, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
+    parameters: {alpha: 0.1, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
     substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
     unit_small_signal: true # small signals about any point see G (slope 1 after a reversal)
   noise: {enabled: true, rms_nm: 2.07}                 # sensor resolution of the paper

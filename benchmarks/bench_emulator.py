@@ -75,7 +75,7 @@ def main() -> None:
     print(f"  100 Hz: {w100:6.2f} %   (paper Table II: {PAPER_OPEN_LOOP_WIDTH_100HZ_PCT} %; "
           f"ratio {w100 / PAPER_OPEN_LOOP_WIDTH_100HZ_PCT:.3f})")
     print(f"    1 Hz: {w1:6.2f} %")
-    print(f"  100 Hz linear plant alone (lag + one sample): {w100_lin:6.2f} %")
+    print(f"  100 Hz linear plant alone (lag, ZOH, computation delay): {w100_lin:6.2f} %")
     # the executive's `hysteresis` experiment: 40 um peak to peak about 25 um (5 .. 45 um)
     g0 = cfg.plant.dc_gain()
     lo_v, hi_v = (x * cfg.plant.sensor_v_per_um / g0 for x in (5.0, 45.0))

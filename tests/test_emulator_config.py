@@ -30,7 +30,7 @@ def test_shipped_benches_load() -> None:
 
 def test_minimal_section_defaults() -> None:
     cfg = emulator_config({"plant": "designs/stage-paper.yaml"}, "b.yaml", ROOT)
-    assert cfg.hysteresis.parameters == {"alpha": 0.172, "beta": 0.1, "gamma": 0.1}
+    assert cfg.hysteresis.parameters == {"alpha": 0.1, "beta": 0.1, "gamma": 0.1}
     assert cfg.noise.enabled and cfg.amplifier.enabled and cfg.faults.delay_cycles == 1
 
 

@@ -91,7 +91,7 @@ def test_1hz_width_reported_and_hysteresis_is_what_makes_it() -> None:
     r, y = open_loop_triangle(cfg, TS, 1.0, periods=1)
     w1 = hysteresis_width(r, y)
     print(f"open-loop 1 Hz width: {w1:.2f} %")
-    assert 3.0 < w1 < 8.0
+    assert 2.0 < w1 < 4.0
     r0, y0 = open_loop_triangle(cfg.with_effects(hysteresis=False), TS, 1.0, periods=1)
     assert hysteresis_width(r0, y0) < 0.3       # the linear lag alone at 1 Hz
     # the loop runs counter-clockwise: falling branch above the rising one
@@ -102,7 +102,8 @@ def test_1hz_width_reported_and_hysteresis_is_what_makes_it() -> None:
 def test_linear_lag_alone_at_100hz() -> None:
     cfg = _bench_cfg().ideal_copy()
     r, y = open_loop_triangle(cfg, TS, 100.0, periods=2)
-    assert _width(r, y) == pytest.approx(17.17, abs=0.05)   # plant phase lag + one sample
+    # plant lag + ZOH + one sample of computation delay
+    assert _width(r, y) == pytest.approx(19.29, abs=0.05)
 
 
 def test_prandtl_ishlinskii_default_calibration() -> None:
@@ -127,7 +128,7 @@ def test_hysteresis_from_bench_section_and_switch() -> None:
     assert raw.hysteresis.gain == 1.0
     m_raw = StageModel(raw, TS)
     m_raw.sample_and_apply_volts(5.0)
-    assert m_raw.plant_input_v < 5.0 - 0.5          # v = u - h, h > 0 on the way up
+    assert m_raw.plant_input_v < 5.0 - 0.2          # v = u - h, h > 0 on the way up
 
 
 @pytest.mark.parametrize("model", ["bouc-wen", "prandtl-ishlinskii"])

@@ -42,8 +42,10 @@ def open_loop_triangle(
     """Open-loop triangle over the DAC range (the travel); returns (r_um, y_um) of the
     measured periods.
 
-    The command is the offset-free feedforward u_k = r_k / G(0) (DAC volts),
-    u_k applied after y_k is sampled (the bench's one-sample computation delay).
+    The command is the offset-free feedforward u_k = r_k / G(0) (DAC volts), timed
+    as the bench runs it: the host computes u_k after receiving y_k, and u_k is
+    applied at SYNC k + 1 (one sample of computation delay, contracts.md), so
+    from r_k to the sample the stage is z^-1 G_zoh(z).
     """
     model = StageModel(cfg, ts_s)
     g0 = cfg.plant.dc_gain()
@@ -55,8 +57,10 @@ def open_loop_triangle(
     u = triangle(n, ts_s, freq_hz, lo, hi)
     y = np.empty(n)
     step = model.sample_and_apply_volts
+    held = 0.0                         # SYNC 0 applies the safe 0 V (no command yet)
     for k, uk in enumerate(u.tolist()):
-        y[k] = step(uk)
+        y[k] = step(held)              # SYNC k: sample y_k, then apply u_{k-1}
+        held = uk
     v_per_um = cfg.plant.sensor_v_per_um
     r_um = u[n_settle:] * g0 / v_per_um
     y_um = y[n_settle:] / v_per_um

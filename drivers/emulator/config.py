@@ -9,7 +9,7 @@ nonlinearity and the noise at once, whatever the sub-sections say)::
       seed: 1
       ideal: false
       hysteresis: {enabled: true, model: bouc-wen, substeps: 0, unit_small_signal: true,
-                   parameters: {alpha: 0.172, beta: 0.1, gamma: 0.1}}
+                   parameters: {alpha: 0.1, beta: 0.1, gamma: 0.1}}
       noise: {enabled: true, rms_nm: 2.07}          # or rms_v
       dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
       adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
@@ -37,12 +37,12 @@ HYSTERESIS_MODELS = ("bouc-wen", "prandtl-ishlinskii")
 PAPER_RESOLUTION_NM = 2.07
 
 #: default Bouc-Wen parameters, calibrated for h/H ~ 21.8 % at 100 Hz open loop
-DEFAULT_BOUC_WEN = {"alpha": 0.172, "beta": 0.1, "gamma": 0.1}
+DEFAULT_BOUC_WEN = {"alpha": 0.1, "beta": 0.1, "gamma": 0.1}
 #: default Prandtl-Ishlinskii operators (thresholds V, weights), same calibration target
 DEFAULT_PI = {
-    "w0": 0.82,
+    "w0": 0.9,
     "thresholds": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0],
-    "weights": [0.04, 0.035, 0.03, 0.025, 0.02, 0.015, 0.01, 0.005],
+    "weights": [0.023, 0.02, 0.017, 0.014, 0.0115, 0.0086, 0.0057, 0.0029],
 }
 
 
