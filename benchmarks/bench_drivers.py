@@ -100,9 +100,12 @@ def udp_ping_pong(n: int) -> float:
             m = bus.recv(5.0)
         if m is None:
             raise RuntimeError("udp echo process did not answer")
+    def run(k: int) -> None:
+        for _ in range(k):
+            once()
     try:
         once()
-        return best_rate(lambda k: [once() for _ in range(k)] and None, n, repeats=1)
+        return best_rate(run, n, repeats=1)
     finally:
         bus.shutdown()
         child.join(10)
@@ -149,11 +152,11 @@ def standard_virtual_bus() -> Iterator[None]:
             return can.Bus(interface="virtual", channel=cfg.can.channel, can_filters=filters)
         return original(cfg, filters)
 
-    drivers.canbox.open_bus = plain  # type: ignore[assignment]
+    drivers.canbox.open_bus = plain
     try:
         yield
     finally:
-        drivers.canbox.open_bus = original  # type: ignore[assignment]
+        drivers.canbox.open_bus = original
 
 
 def main() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import cantools
 import pytest
 from hypothesis import given
@@ -10,7 +12,7 @@ from hypothesis import strategies as st
 from drivers import codec
 from hil.errors import BoxError
 
-DB = cantools.database.load_file(str(codec.DBC_PATH))
+DB: Any = cantools.database.load_file(str(codec.DBC_PATH))
 NODE = 1
 
 int16 = st.integers(-32768, 32767)

@@ -8,6 +8,7 @@ themselves against the protocol.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
 
@@ -133,3 +134,35 @@ def test_open_box_names_unknown_backend(tmp_path: Path) -> None:
     bench = load_bench(bench_file(tmp_path, box={"backend": "nosuchbox"}))
     with pytest.raises(BenchError, match=r"key 'box.backend': expected one of 'can', got 'nosu"):
         drivers.open_box(bench)
+
+
+def test_can_fd_frames_with_bit_rate_switching(tmp_path: Path) -> None:
+    """CAN FD: the frames go as FD with BRS; standing for FD 1/5 Mbit/s the cycle takes 99.6 us."""
+    ch = f"fd-{tmp_path.name}"
+    bench = load_bench(bench_file(tmp_path, emulator={"ideal": True}, box={
+        "can": {"channel": ch, "fd": True},
+        "link": {"stands_for": {"kind": "fd", "bitrate_bps": 1000000,
+                                "data_bitrate_bps": 5000000}}}))
+    sniffer = can.Bus(interface="virtual", channel=ch)
+    try:
+        with drivers.open_box(bench) as box:
+            t0 = time.perf_counter()
+            for k in range(100):
+                s = box.cycle(k, 2.0, 0.1)
+                assert s is not None and s.seq == k
+            per_cycle = (time.perf_counter() - t0) / 100
+        frames = _drain_bus(sniffer)
+    finally:
+        sniffer.shutdown()
+    assert per_cycle >= 99.6e-6
+    pdo = [m for m in frames if m.arbitration_id in (0x201, 0x181)]
+    assert len(pdo) == 2 * 100 + 1          # the cycles, and the safe output at close
+    assert all(m.is_fd and m.bitrate_switch for m in pdo)
+    assert s.volts == pytest.approx(G0 * 2.0, abs=1e-3)
+
+
+def _drain_bus(bus: can.BusABC) -> list[can.Message]:
+    out = []
+    while (m := bus.recv(0.0)) is not None:
+        out.append(m)
+    return out
