@@ -289,8 +289,8 @@ def run(
     }
     the_box = box if box is not None else _open_box(bench)
     prio = bench.realtime.priority if bench.pacing == "realtime" else 0
-    with Recorder(path, start_unix_ns, ts_ns, writer_priority=max(prio - 1, 1) if prio else 0
-                  ) as rec:
+    with _Signals() as sigs, Recorder(path, start_unix_ns, ts_ns,
+                                       writer_priority=max(prio - 1, 1) if prio else 0) as rec:
         rec.metadata("hil.run", meta)
         rec.attachment("design.yaml", "application/yaml",
                        _file_text(design.source, design.to_dict()))
@@ -303,7 +303,7 @@ def run(
             rt_ctx: contextlib.AbstractContextManager[None] = (
                 _realtime_sched(bench.realtime.priority, rec) if bench.pacing == "realtime"
                 else contextlib.nullcontext())
-            with the_box as bx, _Signals() as sigs, rt_ctx:
+            with the_box as bx, rt_ctx:
                 res = _loop(bx, bench, ctrl, spec, r_um, sens, rec, sigs, progress)
         except BoxError as exc:       # opening the box failed: nothing ran
             rec.event(ERROR, f"stop: box_error: {exc}")
