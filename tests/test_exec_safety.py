@@ -115,10 +115,17 @@ def test_realtime_run_logs_timing(tmp_path: Path) -> None:
     assert tm is not None
     n_loop = res.steps - res.ramp_steps
     assert tm["k"].size == n_loop
-    # step starts on the 200 us grid; compute time positive and well under Ts
-    assert np.median(np.diff(tm["t_start_ns"])) == pytest.approx(200_000, abs=20_000)
-    assert 0 < np.median(tm["compute_ns"]) < 200_000
-    assert np.median(tm["lateness_ns"]) < 50_000
+    # each step starts at or after its deadline on the 200 us grid (the margins depend on
+    # the machine's load: benchmarks/bench_executive.py measures them)
+    deadline = tm["t_start_ns"] - tm["lateness_ns"]
+    np.testing.assert_array_equal(deadline - deadline[0], 200_000 * tm["k"].astype(np.int64))
+    assert np.all(tm["lateness_ns"] >= 0) and np.all(tm["compute_ns"] > 0)
+    assert np.all(np.diff(tm["t_start_ns"]) > 0)
+    over = np.cumsum(tm["lateness_ns"] > 200_000)
+    np.testing.assert_array_equal(tm["overruns"], over)
+    assert res.overruns == int(over[-1])
+    flags = log.col("flags")[:n_loop]
+    np.testing.assert_array_equal((flags & LoopFlags.OVERRUN) != 0, tm["lateness_ns"] > 200_000)
 
 
 def test_link_budget_refuses_unless_forced(tmp_path: Path) -> None:
