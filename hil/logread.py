@@ -21,6 +21,7 @@ A file cut short (a SIGKILLed run) is read up to its last complete chunk;
 
 from __future__ import annotations
 
+import functools
 import importlib
 import io
 import json
@@ -43,6 +44,7 @@ OP_ATTACHMENT, OP_METADATA, OP_DATA_END, OP_FOOTER = 0x09, 0x0C, 0x0F, 0x02
 _MSG_HEAD = 2 + 4 + 8 + 8  # channel_id, sequence, log_time, publish_time
 _REC_HEAD = 1 + 8  # opcode, length
 TIMING_TOPIC = "/timing"
+Buf = bytes | memoryview
 EVENTS_TOPIC = "/events"
 
 _PRIMS: dict[str, str] = {
@@ -131,9 +133,9 @@ class Run:
             raise LogError(f"{self.path}: metadata hil.run.params has no string 'kind'")
         return k
 
-    @property
+    @functools.cached_property
     def t_s(self) -> np.ndarray:
-        """Step times k*Ts from the payload's ``t_ns``, s."""
+        """Step times k*Ts from the payload's ``t_ns``, s (computed once)."""
         return self.col("t_ns").astype(np.float64) * 1e-9
 
     @property
@@ -221,13 +223,13 @@ class _Parts:
         """Every payload as bytes (for the few variable-size messages)."""
         return [bytes(row) for b in self.items for row in b]
 
-    def fixed_bytes(self, size: int) -> bytes | None:
-        """All payloads concatenated when every one has ``size`` bytes, else None."""
+    def fixed_rows(self, size: int) -> np.ndarray | None:
+        """All payloads as one (n, size) uint8 array when every one has ``size`` bytes."""
         if any(b.shape[1] != size for b in self.items):
             return None
         if not self.items:
-            return b""
-        return np.concatenate(self.items).tobytes()
+            return np.zeros((0, size), dtype=np.uint8)
+        return np.concatenate(self.items)
 
 
 class _Reader:
@@ -287,10 +289,10 @@ class _Reader:
         comp = d[body + 32: body + 32 + clen].decode("utf-8", "replace")
         (dlen,) = struct.unpack_from("<Q", d, body + 32 + clen)
         start = body + 40 + clen
-        raw = d[start: start + dlen]
+        raw = memoryview(d)[start: start + dlen]  # no copy
         try:
             if comp == "":
-                content = bytes(raw)
+                content: Buf = raw
             elif comp == "lz4":
                 content = importlib.import_module("lz4.frame").decompress(raw)
             elif comp == "zstd":
@@ -315,7 +317,7 @@ class _Reader:
         self._chunk_records(content)
         return True
 
-    def _record(self, op: int, buf: bytes, body: int, ln: int) -> None:
+    def _record(self, op: int, buf: Buf, body: int, ln: int) -> None:
         if op == OP_SCHEMA:
             s = Schema.read(ReadDataStream(io.BytesIO(buf[body: body + ln])))
             self.schemas[s.id] = s
@@ -327,9 +329,8 @@ class _Reader:
             (ch,) = struct.unpack_from("<H", buf, body)
             self.parts.setdefault(ch, _Parts()).add_single(bytes(buf[body + _MSG_HEAD: body + ln]))
 
-    def _chunk_records(self, buf: bytes) -> None:
+    def _chunk_records(self, buf: Buf) -> None:
         """Records inside one decompressed chunk, repeating message patterns vectorised."""
-        arr = np.frombuffer(buf, dtype=np.uint8)
         n = len(buf)
         pos = 0
         while pos + _REC_HEAD <= n:
@@ -340,14 +341,14 @@ class _Reader:
                 self._record(op, buf, pos + _REC_HEAD, ln)
                 pos += _REC_HEAD + ln
                 continue
-            used = self._pattern(arr, buf, pos)
+            used = self._pattern(buf, pos)
             if used:
                 pos += used
                 continue
             self._record(op, buf, pos + _REC_HEAD, ln)
             pos += _REC_HEAD + ln
 
-    def _pattern(self, arr: np.ndarray, buf: bytes, pos: int) -> int:
+    def _pattern(self, buf: Buf, pos: int) -> int:
         """Bytes consumed by a run of a repeating message pattern at ``pos`` (0: none)."""
         n = len(buf)
         _, ln0 = struct.unpack_from("<BQ", buf, pos)
@@ -371,22 +372,24 @@ class _Reader:
         reps = (n - pos) // stride
         if reps < 2:
             return 0
-        base = pos + stride * np.arange(reps, dtype=np.int64)
+        def field(off: int, dtype: str, count: int) -> np.ndarray:
+            """One field of every repetition: a strided view of the chunk, no copy."""
+            return np.ndarray((count,), dtype=dtype, buffer=buf, offset=pos + off,
+                              strides=(stride,))
+
         ok = np.ones(reps, dtype=bool)
-        b8 = np.arange(8)
         for off, ln, ch in template:
-            p = base + off
-            ok &= arr[p] == OP_MESSAGE
-            ok &= arr[p[:, None] + 1 + b8].view("<u8").ravel() == ln
-            ok &= arr[p[:, None] + 9 + np.arange(2)].view("<u2").ravel() == ch
+            ok &= field(off, "u1", reps) == OP_MESSAGE
+            ok &= field(off + 1, "<u8", reps) == ln
+            ok &= field(off + _REC_HEAD, "<u2", reps) == ch
         bad = np.flatnonzero(~ok)
         run = int(bad[0]) if bad.size else reps
         if run < 2:
             return 0
-        base = base[:run]
         for off, ln, ch in template:
-            p = base + off + _REC_HEAD + _MSG_HEAD
-            rows = arr[p[:, None] + np.arange(ln - _MSG_HEAD)]
+            size = ln - _MSG_HEAD
+            rows = np.ndarray((run, size), dtype=np.uint8, buffer=buf,
+                              offset=pos + off + _REC_HEAD + _MSG_HEAD, strides=(stride, 1))
             self.parts.setdefault(ch, _Parts()).add_block(rows)
         return run * stride
 
@@ -414,13 +417,13 @@ class _Reader:
         if dtype is None:
             raise self.fail(f"schema {schema.name!r} of {topic}: expected a ros2msg schema "
                             "of primitive fields")
-        raw = self.parts[cid].fixed_bytes(dtype.itemsize)
+        raw = self.parts[cid].fixed_rows(dtype.itemsize)
         if raw is None:
             raise self.fail(f"{topic}: a payload is not {dtype.itemsize} bytes as its schema "
                             f"{schema.name!r} says")
-        if not raw and required:
+        if raw.shape[0] == 0 and required:
             raise self.fail(f"{topic} holds no messages")
-        return np.frombuffer(raw, dtype=dtype)
+        return np.frombuffer(raw, dtype=dtype)  # the concatenated payloads, no copy
 
     def events(self) -> list[Event]:
         cid = self.channel_by_topic(EVENTS_TOPIC)

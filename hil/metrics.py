@@ -113,6 +113,36 @@ def _max_err(rp: np.ndarray, ymax: np.ndarray, ymin: np.ndarray, ks: np.ndarray,
     return out
 
 
+def _search(rp: np.ndarray, ymax: np.ndarray, ymin: np.ndarray) -> int:
+    """Exact argmin over k in [0, P] of the max error, by bounds on column subsets.
+
+    The maximum over every s-th phase is a lower bound of the true maximum; a shift
+    whose bound exceeds the best exact value found cannot win. The survivors are
+    bounded again on 8x more phases, until few remain; those are evaluated exactly.
+    """
+    p = rp.shape[0]
+    cols = np.arange(p)
+    cand = np.arange(p + 1)
+    stride = max(1, math.ceil((p + 1) * p / (_BLOCK // 8)))
+    best, k_best = math.inf, 0
+
+    def exact(ks: np.ndarray) -> None:
+        nonlocal best, k_best
+        ex = _max_err(rp, ymax, ymin, ks, cols)
+        for k, v in zip(ks.tolist(), ex.tolist(), strict=True):
+            if v < best or (v == best and k < k_best):
+                best, k_best = v, int(k)
+
+    while True:
+        lb = _max_err(rp, ymax, ymin, cand, cols[::stride])
+        exact(cand[np.argsort(lb, kind="stable")[:32]])
+        cand = cand[lb <= best]
+        if cand.shape[0] <= 64 or stride == 1:
+            exact(cand)
+            return k_best
+        stride = max(1, stride // 8)
+
+
 def best_shift(r: np.ndarray, y: np.ndarray, period_samples: int) -> Tracking:
     """e_m, e_rms and k* of eqs. (26)-(28) over the whole periods of ``r``, ``y``.
 
@@ -145,25 +175,11 @@ def best_shift(r: np.ndarray, y: np.ndarray, period_samples: int) -> Tracking:
     yr = yw.reshape(-1, p)
     rp = rw[:p]
     ymax, ymin = yr.max(axis=0), yr.min(axis=0)
-    ks = np.arange(p + 1)
-    cols = np.arange(p)
     if (p + 1) * p <= 4 * _BLOCK:
-        exact = _max_err(rp, ymax, ymin, ks, cols)
-        k_star = int(np.argmin(exact))
-        best = float(exact[k_star])
+        exact = _max_err(rp, ymax, ymin, np.arange(p + 1), np.arange(p))
+        k_star = int(np.argmin(exact))  # the first minimum: ties go to the smallest k
     else:
-        stride = math.ceil((p + 1) * p / (2 * _BLOCK))
-        lb = _max_err(rp, ymax, ymin, ks, cols[::stride])
-        order = np.argsort(lb, kind="stable")
-        best, k_star = math.inf, 0
-        for i in range(0, order.shape[0], 32):
-            cand = order[i: i + 32]
-            if lb[cand[0]] > best:
-                break
-            ex = _max_err(rp, ymax, ymin, cand, cols)
-            for k, v in zip(cand.tolist(), ex.tolist(), strict=True):
-                if v < best or (v == best and k < k_star):
-                    best, k_star = v, int(k)
+        k_star = _search(rp, ymax, ymin)
     pp = float(rw.max() - rw.min())
     if pp <= 0:
         raise LogError("tracking: the reference does not move (max(r) - min(r) = 0)")
@@ -248,12 +264,13 @@ def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresi
                       x_grid=centres, y_rise=yr, y_fall=yf)
 
 
-def hysteresis(run: Run, lag_removed: bool = False) -> Hysteresis:
+def hysteresis(run: Run, lag_removed: bool = False, k_star: int | None = None) -> Hysteresis:
     """Hysteresis width of a periodic run over whole periods of its window, in um.
 
     With ``lag_removed`` x is the shifted reference r(t - k* Ts) of eq. (28) instead of
     r: the loop then shows the hysteresis without the loop's tracking lag (which, in
     closed loop at 100 Hz, opens the y(r) loop far more than the hysteresis does).
+    ``k_star`` saves the search when the caller knows it (from :func:`tracking`).
     """
     i0, i1 = window(run)
     p = _period(run)
@@ -263,7 +280,7 @@ def hysteresis(run: Run, lag_removed: bool = False) -> Hysteresis:
         raise LogError(f"{run.path}: the measured window holds no whole period")
     x = r[:n]
     if lag_removed:
-        x = np.roll(x, best_shift(x, y[:n], p).k_star)
+        x = np.roll(x, best_shift(x, y[:n], p).k_star if k_star is None else k_star)
     return hysteresis_width(x, y[:n])
 
 
@@ -434,8 +451,8 @@ def run_metrics(run: Run) -> dict[str, Any]:
     if kind in ("triangle", "sine"):
         tr = tracking(run)
         out["tracking"] = {k: v for k, v in asdict(tr).items()}
-        out["hysteresis"] = {**hysteresis(run).summary(),
-                             "width_lag_removed_pct": hysteresis(run, True).width_pct}
+        out["hysteresis"] = {**hysteresis(run).summary(), "width_lag_removed_pct":
+                             hysteresis(run, True, tr.k_star).width_pct}
     elif kind == "noise":
         out["frequency_response"] = frequency_response(run).summary()
     elif kind == "step":
