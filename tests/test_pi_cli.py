@@ -1,0 +1,129 @@
+"""``hil design pi | check | sweep | joint`` end to end (in-process CLI)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hil import locus, predict_dt
+from hil.cli import main
+from hil.designfile import load_design
+from hil.plant import load_plant
+from hil.predict_ct import PREDICTION_KEYS
+
+ROOT = Path(__file__).resolve().parents[1]
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def paper_copy(tmp_path: Path) -> Path:
+    dst = tmp_path / "d.yaml"
+    shutil.copy(ROOT / "designs/paper-pi-dpf.yaml", dst)
+    return dst
+
+
+def _json(capsys: pytest.CaptureFixture[str]) -> dict:
+    return json.loads(capsys.readouterr().out)
+
+
+def test_check_json_keys_and_design_facts(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", "check", "--design", str(ROOT / "designs/paper-pi-dpf.yaml"),
+                 "--json"]) == 0
+    out = _json(capsys)
+    assert set(out) == {"continuous", "discrete"}
+    for side in out.values():
+        assert set(side) == set(PREDICTION_KEYS)
+    ct = out["continuous"]
+    assert ct["bandwidth_hz"] == pytest.approx(721, rel=0.01)
+    assert ct["gm_db"] == pytest.approx(9.5, abs=0.2)
+    assert ct["pm_deg"] == pytest.approx(64, abs=1.0)
+    assert out["discrete"]["stable"] is True
+    assert main(["design", "check", "--design", str(ROOT / "designs/paper-pi.yaml"),
+                 "--json"]) == 0
+    ct = _json(capsys)["continuous"]
+    assert ct["bandwidth_hz"] == pytest.approx(218, rel=0.01)
+    assert ct["gm_db"] == pytest.approx(11.5, abs=0.2)
+    assert ct["pm_deg"] == pytest.approx(79, abs=1.0)
+
+
+def test_recorded_predictions_are_current() -> None:
+    for name in ("paper-pi-dpf", "paper-pi"):
+        d = load_design(ROOT / f"designs/{name}.yaml")
+        rec = d.sections["predictions"]["continuous"]
+        assert rec["bandwidth_hz"] == pytest.approx(
+            locus.bandwidth(locus.continuous_model(d.plant, d.g, d.tau_s), d.kp, d.ki)
+            / (2 * np.pi), rel=1e-6)
+
+
+def test_pi_given_point_written(paper_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
+                 "--kp", "0.3", "--ki", "2800", "--json"]) == 0
+    out = _json(capsys)
+    assert out["chosen_by"] == "given"
+    d = load_design(paper_copy)
+    assert d.kp == 0.3 and d.ki == 2800.0
+    assert d.sections["pi"]["gm_db_min"] == 6.0
+
+
+def test_pi_auto_choice(paper_copy: Path, tmp_path: Path,
+                        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
+                 "--json", "--plot", str(tmp_path / "figs")]) == 0
+    out = _json(capsys)
+    assert out["chosen_by"] == "auto"
+    ct = out["predictions"]["continuous"]
+    assert ct["peak_db"] <= 1.0 + 1e-9 and ct["gm_db"] >= 6 - 1e-9 and ct["pm_deg"] >= 60 - 1e-9
+    assert ct["bandwidth_hz"] > 721
+    for name in ("fig4-plant-dpf", "fig6-critical-frequency", "fig7-stability-region",
+                 "fig8-margin-region", "closed-loop-bode", "step"):
+        assert (tmp_path / "figs" / f"{name}.png").read_bytes()[:8] == PNG
+
+
+def test_pi_point_outside_is_refused(paper_copy: Path,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    before = paper_copy.read_text()
+    rc = main(["design", "pi", "--design", str(paper_copy), "--kp", "0.8", "--ki", "3500"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "not inside" in err and "GM" in err and "Traceback" not in err
+    assert paper_copy.read_text() == before
+    rc = main(["design", "pi", "--design", str(paper_copy), "--kp", "0.3"])
+    assert rc == 2 and "--kp and --ki" in capsys.readouterr().err
+
+
+def test_check_missing_pi_is_clear(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    p = tmp_path / "nopi.yaml"
+    p.write_text("kind: hil-design\nplant: {num: [1.0], den: [1.0, 1.0]}\n")
+    assert main(["design", "check", "--design", str(p)]) == 2
+    assert "run `hil design pi` first" in capsys.readouterr().err
+
+
+def test_sweep_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", "sweep", "--design", str(ROOT / "designs/paper-pi-dpf.yaml"),
+                 "--lo", "0.8", "--step", "0.1", "--json"]) == 0
+    out = _json(capsys)
+    assert [round(r["scale"], 3) for r in out["rows"]] == [1.0, 0.9, 0.8]
+    assert out["lowest_stable"]["discrete"]["scale"] < 0.8
+
+
+def test_joint_quick_beats_the_paper(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    dst = tmp_path / "joint.yaml"
+    assert main(["design", "joint", "--design", str(ROOT / "designs/paper-pi-dpf.yaml"),
+                 "--quick", "--out", str(dst), "--json"]) == 0
+    out = _json(capsys)
+    assert out["baseline"]["ratio"] >= 1.5
+    # re-check the written design independently of the search
+    d = load_design(dst)
+    timing = predict_dt.BenchTiming(5e-5)
+    for plant in (d.plant, load_plant(ROOT / "designs/stage-loaded.yaml")):
+        cl = predict_dt.closed_loop(plant, d.g, d.tau_s, d.kp, d.ki, timing)
+        assert cl.spectral_radius() < 1.0
+        m = locus.loop_margins(predict_dt.discrete_model(plant, d.g, d.tau_s, timing),
+                               d.kp, d.ki)
+        assert m.gm_db >= 6 - 1e-6 and m.pm_deg >= 60 - 1e-6
+    assert d.sections["pi"]["chosen_by"] == "joint"
+    assert d.sections["predictions"]["discrete"]["bandwidth_hz"] >= 1.5 * 765
