@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from drivers.emulator import StageModel, emulator_config
+from drivers.emulator import StageModel, emulator_config, emulator_config_from_bench
+from hil.bench import load_bench
 from hil.plant import Plant, save_plant
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,3 +121,18 @@ def test_codes_are_the_quantised_linear_response() -> None:
     ref = _reference(cfg.plant, codes * lsb)
     expected = np.clip(np.floor(ref / lsb + 0.5), 0, 65535)
     assert np.array_equal(y_codes, expected)
+
+
+def test_loaded_bench_moves_the_resonance_down() -> None:
+    """The loaded bench's stage peaks lower, by the paper's ratio 1415/1616 (IV.D)."""
+    peaks = []
+    for name in ("emulated", "emulated-loaded"):
+        cfg = emulator_config_from_bench(load_bench(ROOT / f"benches/{name}.yaml")).ideal_copy()
+        model = StageModel(cfg, TS)
+        u = np.zeros(3000)
+        u[0] = 1.0
+        h = _run(model, u)
+        f = np.arange(800.0, 2500.0, 2.0)
+        mag = np.abs(np.exp(-2j * np.pi * np.outer(f * TS, np.arange(h.size))) @ h)
+        peaks.append(f[np.argmax(mag)])
+    assert peaks[1] / peaks[0] == pytest.approx(1415 / 1616, rel=0.015)
