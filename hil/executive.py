@@ -67,8 +67,8 @@ SLEEP_MARGIN_NS = 22_000
 SWITCH_INTERVAL_S = 2e-5
 #: real time: the first deadline is this long after the loop is ready
 LEAD_NS = 2_000_000
-#: heartbeat checked every this many steps
-HEALTH_EVERY = 200
+#: heartbeat checked every this many steps (100 ms at 20 kHz; off the chunk boundary)
+HEALTH_EVERY = 2000
 #: progress reported every this many steps
 PROGRESS_EVERY = 10_000
 
@@ -447,7 +447,7 @@ def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any
                 reason = got_signal[0]
                 detail = f"at step {k - 1}"
                 break
-            if k % HEALTH_EVERY == 0:
+            if k % HEALTH_EVERY == HEALTH_EVERY // 2:
                 if not box.health().alive:
                     reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1}"
                     break

@@ -34,7 +34,6 @@ import os
 import queue
 import struct
 import threading
-import zlib
 from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -51,7 +50,6 @@ from mcap.records import (
     Attachment,
     AttachmentIndex,
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
@@ -103,6 +101,8 @@ _MSG_HDR_SIZE = struct.calcsize(_MSG_HDR)
 _LOOP_REC = struct.Struct(_MSG_HDR + LOOP_STRUCT.format[1:])
 _TIMING_REC = struct.Struct(_MSG_HDR + TIMING_STRUCT.format[1:])
 _CDR = b"\x00\x01\x00\x00"
+# Chunk record head: opcode, length, start, end, uncompressed size, crc, compression length
+_CHUNK_HEAD = struct.Struct("<BQQQQII")
 LOOP_CH, TIMING_CH, EVENTS_CH = 1, 2, 3
 
 
@@ -350,12 +350,12 @@ class Recorder:
             self._write(data)
 
     def _write_chunk(self, channel: int, recs: list[bytes], rec_size: int) -> None:
+        # Few, short steps holding the GIL: the loop thread shares it with this one.
         data = b"".join(recs)
         n = len(recs)
-        if rec_size:      # fixed-size records: offsets and times without a Python loop
-            arr = np.frombuffer(data, dtype=np.uint8).reshape(n, rec_size)
-            times = arr[:, 15:23].copy().view("<u8").ravel()
-            offsets = np.arange(n, dtype="<u8") * np.uint64(rec_size)
+        if rec_size:      # fixed-size records: times are a strided view, offsets a range
+            times = np.ndarray((n,), dtype="<u8", buffer=data, offset=15, strides=(rec_size,))
+            offsets = np.arange(0, n * rec_size, rec_size, dtype="<u8")
         else:
             times = np.empty(n, dtype="<u8")
             offsets = np.empty(n, dtype="<u8")
@@ -366,22 +366,25 @@ class Recorder:
                 pos += len(r)
         t0, t1 = int(times.min()), int(times.max())
         comp = _lz4.compress(data) if _lz4 is not None else data
-        cname = "lz4" if _lz4 is not None else ""
-        b = RecordBuilder()
-        Chunk(compression=cname, data=comp, message_start_time=t0, message_end_time=t1,
-              uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)).write(b)
-        chunk_bytes = b.end()
+        cname = b"lz4" if _lz4 is not None else b""
+        # Chunk record; uncompressed_crc 0 = "not computed" (MCAP spec): one pass less
+        head = _CHUNK_HEAD.pack(Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + len(cname) + 8 + len(comp),
+                                t0, t1, len(data), 0, len(cname))
+        chunk_len = len(head) + len(cname) + 8 + len(comp)
         pairs = np.empty((n, 2), dtype="<u8")
         pairs[:, 0] = times
         pairs[:, 1] = offsets
         body = pairs.tobytes()
-        index = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), channel,
-                            len(body)) + body
+        index_head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), channel,
+                                 len(body))
+        out = b"".join((head, cname, struct.pack("<Q", len(comp)), comp, index_head, body))
+        index_len = len(index_head) + len(body)
+        chunk_bytes_len = chunk_len
         start = self._pos
         self._chunk_index.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
-            chunk_length=len(chunk_bytes), message_index_offsets={channel: start + len(
-                chunk_bytes)}, message_index_length=len(index), compression=cname,
+            chunk_length=chunk_bytes_len, message_index_offsets={channel: start + chunk_len},
+            message_index_length=index_len, compression=cname.decode(),
             compressed_size=len(comp), uncompressed_size=len(data)))
         st = self._stats
         if st.chunks == 0 or t0 < st.start:
@@ -389,7 +392,7 @@ class Recorder:
         st.end = max(st.end, t1)
         st.chunks += 1
         st.counts[channel] += n
-        self._write(chunk_bytes + index)
+        self._write(out)
 
     def _finish(self) -> None:
         b = RecordBuilder()
