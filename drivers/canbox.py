@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import deque
 from contextlib import AbstractContextManager
 from typing import Any, Protocol
 
@@ -36,6 +37,8 @@ log = logging.getLogger(__name__)
 
 #: how long one blocking receive may take while waiting for the heartbeat, s
 _HB_POLL_S = 0.05
+#: samples kept when health() drains the bus between reads
+_STASH_MAX = 64
 
 
 class Peer(Protocol):
@@ -96,6 +99,7 @@ class CanBox(Box):
         self.last_heartbeat_ns: int | None = None
         self.nmt_state: int | None = None
         self._fast = False
+        self._stash: deque[can.Message] = deque()   # samples health() found before a read
         self._sync_plain = can.Message(arbitration_id=codec.SYNC_ID, is_extended_id=False,
                                        is_fd=self._fd, bitrate_switch=self._fd, data=b"")
 
@@ -243,8 +247,12 @@ class CanBox(Box):
         sample_id = self.ids.sample
         deadline = -1.0
         fast = self._fast
+        stash = self._stash
+        msg: can.Message | None
         while True:
-            if peer is not None:
+            if stash:
+                msg = stash.popleft()
+            elif peer is not None:
                 # expiry is judged before the peer runs, so a stall of this thread past the
                 # deadline still gives the peer its turn to send what became due meanwhile
                 expired = deadline >= 0 and time.perf_counter() > deadline
@@ -304,7 +312,26 @@ class CanBox(Box):
             self.late += 1    # a sample outside any read: it answered an older cycle
 
     # ------------------------------------------------------------ health
+    def _drain(self) -> None:
+        """Take every waiting frame now: heartbeats count, samples wait for the next read."""
+        bus = self._bus
+        if bus is None or not self._open:
+            return
+        if self.peer is not None:
+            self.peer.service()
+        sample_id = self.ids.sample
+        while (msg := bus.recv(0.0)) is not None:
+            if msg.arbitration_id == sample_id and not msg.is_error_frame:
+                if len(self._stash) >= _STASH_MAX:
+                    self._stash.popleft()
+                    self.received += 1
+                    self.late += 1
+                self._stash.append(msg)
+            else:
+                self._dispatch_other(msg)
+
     def _health(self) -> Health:
+        self._drain()
         last = self.last_heartbeat_ns
         alive = last is not None and time.monotonic_ns() - last <= self._hb_timeout_ns
         return Health(alive=alive, last_heartbeat_ns=last, sent=self.sent, received=self.received,

@@ -174,3 +174,18 @@ def test_link_delay_samples_shift_the_response(tmp_path: Path) -> None:
     y0, y3 = step(0), step(3)
     assert y0[:6] == [0] * 6 and y0[6] > 0       # command of cycle 5 seen at SYNC 6
     assert y3[3:] == y0[:-3]
+
+
+def test_health_between_sync_and_read_keeps_the_sample(tmp_path: Path) -> None:
+    with _box(tmp_path, {}) as box:
+        box.write(1, 1.0)                 # compact: the command is the SYNC
+        assert box.health().alive
+        s = box.read(1, 0.01)
+        assert s is not None and s.seq == 1
+        assert (box.health().late, box.health().lost) == (0, 0)
+
+
+def test_idle_in_process_box_stays_alive(tmp_path: Path) -> None:
+    with _box(tmp_path, {}, heartbeat_timeout_s=0.2, heartbeat_period_s=0.05) as box:
+        time.sleep(0.4)                   # nobody steps the node meanwhile
+        assert box.health().alive         # health() gives the node its turn
