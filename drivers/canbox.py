@@ -111,6 +111,9 @@ class CanBox(Box):
 
     # ------------------------------------------------------------ link
     def _open_link(self) -> None:
+        self.sent = self.received = self.late = self.lost = self.bad = 0
+        self.last_heartbeat_ns = self.nmt_state = None
+        self._stash.clear()
         if self.cfg.can.filters is None:
             filters: list[dict[str, Any]] | None = [
                 {"can_id": self.ids.sample, "can_mask": 0x7FF, "extended": False},

@@ -146,10 +146,12 @@ class EmulatorNode:
         self.close()
 
     def open(self) -> None:
-        """Join the bus and send the boot-up heartbeat."""
+        """Join the bus (the node boots: stage at rest) and send the boot-up heartbeat."""
         if self._bus is not None:
             return
         self._bus = _node_bus(self.cfg)
+        self.stage.reset()
+        self._rng = random.Random(self.faults.seed)
         self._reset_protocol()
         self._heartbeat(codec.NmtState.BOOT_UP)
         self._next_hb_ns = time.monotonic_ns() + self._hb_period_ns
