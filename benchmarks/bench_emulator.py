@@ -18,11 +18,19 @@ import numpy as np
 from drivers.emulator import EmulatorConfig, StageModel, emulator_config_from_bench
 from drivers.emulator.calibration import (
     PAPER_OPEN_LOOP_WIDTH_100HZ_PCT,
+    StepController,
+    closed_loop_triangle,
     hysteresis_width,
     open_loop_triangle,
     open_loop_width,
+    shifted_width,
 )
 from hil.bench import load_bench
+from hil.controllers import DPF, PIDPF, OpenLoop
+from hil.fracdelay import delay_taps
+
+#: paper Table II at 100 Hz (section IV.C), %
+PAPER_TABLE2_100HZ = {"open-loop": 21.7859, "pi": 3.6391, "pi+dpf": 1.4249}
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 200_000
@@ -84,6 +92,28 @@ def main() -> None:
         print(f"  {f:5.0f} Hz, 5 .. 45 um (hil experiment 'hysteresis'): "
               f"{hysteresis_width(r_um, y_um):6.2f} %")
     print(f"  ({time.perf_counter() - t0:.2f} s)")
+    table2(cfg, ts)
+
+
+def table2(cfg: EmulatorConfig, ts: float) -> None:
+    """Table II on the bare stage (no bus): the paper's gains, 100 Hz, 5 .. 45 um."""
+    g0 = cfg.plant.dc_gain()
+    ctrls: list[tuple[str, StepController]] = [
+        ("open-loop", OpenLoop(g0)),
+        ("pi", PIDPF(0.3, 1500.0, ts, 0.0, 10.0)),
+        ("pi+dpf", PIDPF(0.3, 2800.0, ts, 0.0, 10.0,
+                         dpf=DPF(0.3292, delay_taps(2.1721e-4, ts, 1)))),
+    ]
+    print()
+    print("Table II on the emulated stage, 100 Hz triangle 5 .. 45 um (paper gains, Tustin PI,")
+    print("DPF with linear interpolation, u_k applied at SYNC k+1), width h/H in %:")
+    print(f"  {'controller':10s} {'x = r (contract)':>17s} {'x = r shifted k*':>17s} "
+          f"{'k*':>4s} {'paper':>8s}")
+    for name, ctrl in ctrls:
+        r_um, y_um = closed_loop_triangle(cfg, ts, ctrl, 100.0, 5.0, 45.0, periods=3)
+        raw = hysteresis_width(r_um, y_um)
+        sh, k = shifted_width(r_um, y_um, 100)
+        print(f"  {name:10s} {raw:17.2f} {sh:17.2f} {k:4d} {PAPER_TABLE2_100HZ[name]:8.2f}")
 
 
 if __name__ == "__main__":

@@ -15,10 +15,16 @@ from drivers.emulator import (
     emulator_config,
     emulator_config_from_bench,
 )
-from drivers.emulator.calibration import hysteresis_width, open_loop_triangle
+from drivers.emulator.calibration import (
+    closed_loop_triangle,
+    hysteresis_width,
+    open_loop_triangle,
+    shifted_width,
+)
 from drivers.emulator.config import DEFAULT_PI
 from drivers.emulator.hysteresis import BoucWen, BoucWenParams, PrandtlIshlinskii
 from hil.bench import load_bench
+from hil.controllers import OpenLoop
 
 ROOT = Path(__file__).resolve().parents[1]
 TS = 5.0e-5
@@ -148,3 +154,17 @@ def test_small_signal_slope_after_a_reversal_is_one(model: str) -> None:
     assert (v0 - v1) / 1e-4 == pytest.approx(1.0, rel=1e-3)
     # while the large-signal slope over the sweep is not 1 (the loop is there)
     assert v0 / 8.0 != pytest.approx(1.0, rel=0.02)
+
+
+def test_closed_loop_helper_open_loop_equals_open_loop_run_and_shift_removes_lag() -> None:
+    cfg = _bench_cfg(noise=False)
+    g0 = cfg.plant.dc_gain()
+    lo_v, hi_v = 5.0 * 0.148 / g0, 45.0 * 0.148 / g0
+    r1, y1 = open_loop_triangle(cfg, TS, 100.0, periods=2, lo_v=lo_v, hi_v=hi_v)
+    r2, y2 = closed_loop_triangle(cfg, TS, OpenLoop(g0), 100.0, 5.0, 45.0, periods=2)
+    np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(y1, y2, rtol=0, atol=1e-12)
+    # a pure delay of the reference is found and removed exactly
+    y_delayed = np.roll(r1, 7)
+    w, k = shifted_width(r1, y_delayed, 20)
+    assert k == 7 and w < 1e-9

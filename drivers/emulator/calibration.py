@@ -10,7 +10,9 @@ h = max |y_rise - y_fall|, H = max(y) - min(y), width = 100 h / H.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,6 +67,59 @@ def open_loop_triangle(
     r_um = u[n_settle:] * g0 / v_per_um
     y_um = y[n_settle:] / v_per_um
     return r_um, y_um
+
+
+class StepController(Protocol):
+    """A loop controller: ``step(r, y) -> (u_pi, u_dpf, u, held)``, volts (hil.controllers)."""
+
+    def step(self, r: float, y: float) -> tuple[float, float, float, bool]:
+        """One step."""
+        ...
+
+
+def closed_loop_triangle(
+    cfg: EmulatorConfig,
+    ts_s: float,
+    controller: StepController,
+    freq_hz: float,
+    lo_um: float,
+    hi_um: float,
+    periods: int = 2,
+    settle_periods: int = 5,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A triangle tracked by ``controller`` on the bare stage (no bus), with the bench's
+    timing (u_k applied at SYNC k + 1); returns (r_um, y_um) of the measured periods.
+
+    The stage starts at rest at 0 V; the settling periods absorb the start.
+    """
+    model = StageModel(cfg, ts_s)
+    v_per_um = cfg.plant.sensor_v_per_um
+    per = 1.0 / freq_hz / ts_s
+    n_settle = round(settle_periods * per)
+    n = n_settle + round(periods * per)
+    r = triangle(n, ts_s, freq_hz, lo_um * v_per_um, hi_um * v_per_um)
+    y = np.empty(n)
+    step = model.sample_and_apply_volts
+    held = 0.0
+    ctrl = controller.step
+    for k, rk in enumerate(r.tolist()):
+        yk = step(held)
+        y[k] = yk
+        held = ctrl(rk, yk)[2]
+    return r[n_settle:] / v_per_um, y[n_settle:] / v_per_um
+
+
+def shifted_width(
+    x: NDArray[np.float64], y: NDArray[np.float64], max_shift: int
+) -> tuple[float, int]:
+    """The smallest width over reference delays k = 0..max_shift samples (the tracking lag
+    removed as in eqs. 26-28), and that k. ``x`` must hold whole periods (it is rolled)."""
+    best = (math.inf, 0)
+    for k in range(max_shift + 1):
+        w = hysteresis_width(np.roll(x, k)[max_shift:], y[max_shift:])
+        if w < best[0]:
+            best = (w, k)
+    return best
 
 
 def hysteresis_width(x: NDArray[np.float64], y: NDArray[np.float64], grid: int = 2000) -> float:
