@@ -29,7 +29,7 @@ from exec_support import bench, paper_design  # type: ignore[import-not-found]  
 
 from drivers import registry  # noqa: E402
 from hil.controllers import make_controller  # noqa: E402
-from hil.executive import run  # noqa: E402
+from hil.executive import SWITCH_INTERVAL_S, run  # noqa: E402
 from hil.experiments import make  # noqa: E402
 from hil.logread import read_run  # noqa: E402
 from hil.recorder import Recorder, read_messages  # noqa: E402
@@ -55,22 +55,36 @@ def parts(tmp: Path) -> None:
     ctrl_us = (time.perf_counter() - t) / N * 1e6
     print(f"box round trip (driver + virtual bus + emulator): {box_us:6.2f} us/step")
     print(f"controller PI+DPF step:                           {ctrl_us:6.2f} us/step")
-    for threaded in (True, False):
-        p = tmp / f"rec-{threaded}.mcap"
-        worst = 0
-        tot = 0
+    # the recorder on the loop thread: per-step call time, against a baseline loop that
+    # does nothing (the machine's own hiccups), all at the same rate of calls
+    def timed(fn: object, label: str) -> None:
+        d = np.empty(N, dtype=np.int64)
+        clock = time.perf_counter_ns
+        for k in range(N):
+            t0 = clock()
+            fn(k)  # type: ignore[operator]
+            d[k] = clock() - t0
+        us = d / 1e3
+        print(f"  {label:44s} mean {us.mean():5.2f}  p99 {np.percentile(us, 99):6.2f}  "
+              f"p99.9 {np.percentile(us, 99.9):7.1f}  max {us.max():8.1f} us")
+
+    print("loop-thread cost per step (/loop + /timing messages):")
+    timed(lambda k: None, "baseline (no recorder)")
+    old = sys.getswitchinterval()
+    for threaded, switch in ((True, old), (True, SWITCH_INTERVAL_S), (False, old)):
+        p = tmp / f"rec-{threaded}-{switch}.mcap"
+        label = (f"recorder, writer thread, switch {switch * 1e6:g} us" if threaded
+                 else "recorder, inline chunk writes")
+        sys.setswitchinterval(switch)
         with Recorder(p, time.time_ns(), 50_000, threaded=threaded) as rec:
-            for k in range(N):
-                t0 = time.perf_counter_ns()
+            def both(k: int, rec: Recorder = rec) -> None:
                 rec.loop(k, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0, 0)
                 rec.timing(k, k, 1, 2, 0)
-                dt = time.perf_counter_ns() - t0
-                tot += dt
-                worst = max(worst, dt)
+            timed(both, label)
+            backlog = rec.backlog_max
+        sys.setswitchinterval(old)
         n = sum(1 for t, _ in read_messages(p) if t == "/loop")
-        print(f"recorder /loop + /timing, {'writer thread' if threaded else 'inline       '}:"
-              f"  mean {tot / N / 1e3:5.2f} us/step, worst call {worst / 1e3:8.1f} us, "
-              f"{n}/{N} messages read back")
+        print(f"    -> {n}/{N} /loop messages read back, backlog max {backlog}")
 
 
 def lockstep(tmp: Path) -> None:
