@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from exec_support import ROOT, paper_design
+
 from hil.cli import main as hil_main
 from hil.errors import ConfigError
 from hil.experiments import make
