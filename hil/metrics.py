@@ -208,20 +208,93 @@ def window(run: Run) -> tuple[int, int]:
     return i0, max(i0, i1)
 
 
-def _period(run: Run) -> int:
+def best_shift_direct(r_ext: np.ndarray, y: np.ndarray, kmax: int) -> Tracking:
+    """Eqs. (26)-(28) by their definition, for a reference with a non-integer period.
+
+    ``r_ext`` holds ``kmax`` logged samples before the window, then the window:
+    r(t_j - k Ts) = r_ext[kmax + j - k]; every k in [0, kmax] is evaluated exactly.
+    """
+    n = y.shape[0]
+    yw = np.asarray(y, dtype=np.float64)
+    rx = np.asarray(r_ext, dtype=np.float64)
+    if rx.shape[0] != n + kmax:
+        raise LogError(f"tracking: {rx.shape[0]} reference samples, expected {n + kmax}")
+    em = np.empty(kmax + 1)
+    step = max(1, _BLOCK // max(1, n))
+    j = np.arange(n)
+    for k0 in range(0, kmax + 1, step):
+        ks = np.arange(k0, min(kmax + 1, k0 + step))
+        em[ks] = np.abs(yw[None, :] - rx[kmax + j[None, :] - ks[:, None]]).max(axis=1)
+    k_star = int(np.argmin(em))
+    rw = rx[kmax:]
+    pp = float(rw.max() - rw.min())
+    if pp <= 0:
+        raise LogError("tracking: the reference does not move (max(r) - min(r) = 0)")
+    err = yw - rx[kmax - k_star: kmax - k_star + n]
+    return Tracking(
+        k_star=k_star, shift_s=float("nan"), e_m_pct=100.0 * float(em[k_star]) / pp,
+        e_rms_pct=100.0 * float(np.sqrt(np.mean(err * err))) / pp,
+        e_m_unshifted_pct=100.0 * float(np.abs(yw - rw).max()) / pp,
+        periods=0, period_samples=kmax, pp=pp)
+
+
+@dataclass(frozen=True)
+class Tracked:
+    """The whole periods of a periodic run's window and its best shift."""
+
+    t_s: np.ndarray
+    r: np.ndarray          #: reference, um
+    y: np.ndarray          #: position, um
+    r_shift: np.ndarray    #: r(t - k* Ts), um
+    tracking: Tracking
+
+
+def _period(run: Run) -> float:
+    """T / Ts (may be fractional: 150 Hz at 20 kHz is 133.3 samples)."""
     f = run.params.get("freq_hz")
     if not isinstance(f, int | float) or f <= 0:
         raise LogError(f"{run.path}: hil.run.params has no positive 'freq_hz'")
-    return round(1.0 / (float(f) * run.ts_s))
+    return 1.0 / (float(f) * run.ts_s)
+
+
+def tracked(run: Run) -> Tracked:
+    """Eqs. (26)-(28) of a periodic run (triangle or sine) over its window's whole periods.
+
+    When T/Ts is an integer the periodic search of :func:`best_shift` is used (exact,
+    and needs nothing before the window); otherwise the definition itself, with the
+    shifted reference taken from the logged samples before the window (the settle
+    periods).
+    """
+    i0, i1 = window(run)
+    pf = _period(run)
+    r_all, y_all = run.col("r_um"), run.col("y_um")
+    if abs(pf - round(pf)) < 1e-6:
+        p = round(pf)
+        n = ((i1 - i0) // p) * p
+        r, y = r_all[i0: i0 + n], y_all[i0: i0 + n]
+        tr = best_shift(r, y, p)
+        rs = np.roll(r, tr.k_star)
+    else:
+        periods = int((i1 - i0 + 1) / pf)  # the window ends within a sample of a period
+        n = min(int(periods * pf + 1e-9), i1 - i0)
+        kmax = int(pf)
+        if periods == 0:
+            raise LogError(f"{run.path}: the measured window holds no whole period")
+        if i0 < kmax:
+            raise LogError(f"{run.path}: T/Ts = {pf:.3f} is not an integer, so the shifted "
+                           f"reference needs {kmax} samples before the window; there are "
+                           f"{i0} (run with settle_cycles >= 1)")
+        r, y = r_all[i0: i0 + n], y_all[i0: i0 + n]
+        tr = best_shift_direct(r_all[i0 - kmax: i0 + n], y, kmax)
+        tr = Tracking(**{**asdict(tr), "periods": periods})
+        rs = r_all[i0 - tr.k_star: i0 - tr.k_star + n]
+    tr = Tracking(**{**asdict(tr), "shift_s": tr.k_star * run.ts_s})
+    return Tracked(t_s=run.t_s[i0: i0 + n], r=r, y=y, r_shift=rs, tracking=tr)
 
 
 def tracking(run: Run) -> Tracking:
     """Eqs. (26)-(28) of a periodic run (triangle or sine), in um."""
-    i0, i1 = window(run)
-    p = _period(run)
-    r, y = run.col("r_um")[i0:i1], run.col("y_um")[i0:i1]
-    tr = best_shift(r, y, p)
-    return Tracking(**{**asdict(tr), "shift_s": tr.k_star * run.ts_s})
+    return tracked(run).tracking
 
 
 # --------------------------------------------------------------------------- hysteresis
@@ -264,24 +337,17 @@ def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresi
                       x_grid=centres, y_rise=yr, y_fall=yf)
 
 
-def hysteresis(run: Run, lag_removed: bool = False, k_star: int | None = None) -> Hysteresis:
+def hysteresis(run: Run, lag_removed: bool = False,
+               tw: Tracked | None = None) -> Hysteresis:
     """Hysteresis width of a periodic run over whole periods of its window, in um.
 
     With ``lag_removed`` x is the shifted reference r(t - k* Ts) of eq. (28) instead of
     r: the loop then shows the hysteresis without the loop's tracking lag (which, in
     closed loop at 100 Hz, opens the y(r) loop far more than the hysteresis does).
-    ``k_star`` saves the search when the caller knows it (from :func:`tracking`).
+    ``tw`` saves the search when the caller has it (from :func:`tracked`).
     """
-    i0, i1 = window(run)
-    p = _period(run)
-    r, y = run.col("r_um")[i0:i1], run.col("y_um")[i0:i1]
-    n = (r.shape[0] // p) * p
-    if n == 0:
-        raise LogError(f"{run.path}: the measured window holds no whole period")
-    x = r[:n]
-    if lag_removed:
-        x = np.roll(x, best_shift(x, y[:n], p).k_star if k_star is None else k_star)
-    return hysteresis_width(x, y[:n])
+    tw = tracked(run) if tw is None else tw
+    return hysteresis_width(tw.r_shift if lag_removed else tw.r, tw.y)
 
 
 # --------------------------------------------------------------------------- frequency
@@ -449,10 +515,10 @@ def run_metrics(run: Run) -> dict[str, Any]:
     }
     kind = run.kind
     if kind in ("triangle", "sine"):
-        tr = tracking(run)
-        out["tracking"] = {k: v for k, v in asdict(tr).items()}
-        out["hysteresis"] = {**hysteresis(run).summary(), "width_lag_removed_pct":
-                             hysteresis(run, True, tr.k_star).width_pct}
+        tw = tracked(run)
+        out["tracking"] = asdict(tw.tracking)
+        out["hysteresis"] = {**hysteresis(run, tw=tw).summary(), "width_lag_removed_pct":
+                             hysteresis(run, True, tw).width_pct}
     elif kind == "noise":
         out["frequency_response"] = frequency_response(run).summary()
     elif kind == "step":

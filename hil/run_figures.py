@@ -128,13 +128,8 @@ def fig_step(runs: Sequence[Run]) -> Png | None:
 
 def _shifted(run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     """t, r, y, r(t - k* Ts) over the window's whole periods, and k*."""
-    i0, _ = metrics.window(run)
-    tr = metrics.tracking(run)
-    n = tr.periods * tr.period_samples
-    r = run.col("r_um")[i0: i0 + n]
-    y = run.col("y_um")[i0: i0 + n]
-    t = run.t_s[i0: i0 + n]
-    return t, r, y, np.roll(r, tr.k_star), tr.k_star
+    tw = metrics.tracked(run)
+    return tw.t_s, tw.r, tw.y, tw.r_shift, tw.tracking.k_star
 
 
 def fig_tracking(runs: Sequence[Run], freq_hz: float = 100.0) -> Png | None:
@@ -207,17 +202,14 @@ def fig_hysteresis(runs: Sequence[Run]) -> Png | None:
             ax = fig.add_subplot(len(ctls), len(freqs), i * len(freqs) + j + 1)
             for run in (r for r in hy if r.controller == c and _freq(r) == f):
                 try:
-                    h = metrics.hysteresis(run)
+                    tw = metrics.tracked(run)
                 except HilError:
                     continue
-                i0, i1 = metrics.window(run)
-                p = round(1 / (f * run.ts_s))
-                n = ((i1 - i0) // p) * p
-                r, y = run.col("r_um")[i0: i0 + n], run.col("y_um")[i0: i0 + n]
-                hl = metrics.hysteresis(run, lag_removed=True)
-                k = metrics.best_shift(r, y, p).k_star
-                ax.plot(r, y, color=_colour(run), lw=0.7, label="y(r)")
-                ax.plot(np.roll(r, k), y, color="k", lw=0.5, alpha=0.6,
+                h = metrics.hysteresis(run, tw=tw)
+                hl = metrics.hysteresis(run, True, tw)
+                k = tw.tracking.k_star
+                ax.plot(tw.r, tw.y, color=_colour(run), lw=0.7, label="y(r)")
+                ax.plot(tw.r_shift, tw.y, color="k", lw=0.5, alpha=0.6,
                         label=f"y(r(t - k*Ts)), k* = {k}")
                 ax.set_title(f"{label(run)}, {f:g} Hz: h/H = {h.width_pct:.2f} % "
                              f"({hl.width_pct:.2f} % lag removed)", fontsize=7)

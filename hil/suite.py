@@ -72,7 +72,7 @@ def jobs(quick: bool = False) -> list[Job]:
             out.append(Job("triangle", {"freq_hz": f, "cycles": cyc, "settle_cycles": settle},
                            c))
     for f in HYSTERESIS_HZ:
-        cyc, settle = (1, 1) if (quick or f < 5) else (5, 2)
+        cyc, settle = (1, 1) if quick else (3, 1) if f < 5 else (5, 2)
         for c in ("open-loop", "pi", "pi+dpf"):
             out.append(Job("hysteresis", {"freq_hz": f, "cycles": cyc,
                                           "settle_cycles": settle}, c))

@@ -156,3 +156,45 @@ def test_metrics_from_a_log(tmp_path: Path) -> None:
     assert t["compute_us"]["p99"] == pytest.approx(3.0)
     assert timing_stats(read_run(write_run(tmp_path / "b.mcap", r, y, params={
         "kind": "triangle", "freq_hz": 100.0}))) is None
+
+
+def _tri_t(t: np.ndarray, f: float, pp: float, off: float) -> np.ndarray:
+    ph = np.mod(t * f, 1.0)
+    return off - pp / 2 + pp * (1.0 - np.abs(2.0 * ph - 1.0))
+
+
+def test_fractional_period_uses_the_logged_reference(tmp_path: Path) -> None:
+    """150 Hz at 20 kHz is 133.33 samples a period: k* and e_m by the definition."""
+    f, d, a = 150.0, 9, 0.03
+    t = np.arange(int(0.1 / 5e-5)) * 5e-5
+    t_start = 2 / f  # two settle periods logged before the window
+    r = _tri_t(t, f, 10.0, 20.0)
+    y = _tri_t(t - d * 5e-5, f, 10.0, 20.0) + a * np.sin(2 * np.pi * 3 * f * t)
+    run = read_run(write_run(tmp_path / "f150.mcap", r, y, params={
+        "kind": "triangle", "freq_hz": f, "t_start_s": t_start, "duration_s": 10 / f}))
+    m = run_metrics(run)["tracking"]
+    assert m["k_star"] == d and m["periods"] == 10
+    i0 = int(np.searchsorted(t, t_start - 1e-12))
+    n = int(10 * 20000 / f)
+    expect = a * np.abs(np.sin(2 * np.pi * 3 * f * t[i0: i0 + n])).max() / 10.0 * 100
+    assert m["e_m_pct"] == pytest.approx(expect, rel=1e-9)
+    # no samples before the window: a clear error
+    run2 = read_run(write_run(tmp_path / "f150b.mcap", r, y, params={
+        "kind": "triangle", "freq_hz": f, "t_start_s": 0.0}))
+    with pytest.raises(LogError, match="needs 133 samples before the window"):
+        run_metrics(run2)
+
+
+def test_periodic_and_direct_searches_agree() -> None:
+    """The two implementations of eq. (28) on the same lagged, distorted signal."""
+    from hil.metrics import best_shift_direct
+
+    p = 400
+    rng = np.random.default_rng(11)
+    r_ext = triangle(5 * p, p, 6.0, 10.0)
+    y = triangle(5 * p, p, 6.0, 10.0, shift=37)[p:] * 1.02 + 0.01 * rng.standard_normal(4 * p)
+    a = best_shift(r_ext[p:], y, p)
+    b = best_shift_direct(r_ext, y, p)
+    assert a.k_star == b.k_star
+    assert a.e_m_pct == pytest.approx(b.e_m_pct, rel=1e-12)
+    assert a.e_rms_pct == pytest.approx(b.e_rms_pct, rel=1e-12)
