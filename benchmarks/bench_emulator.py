@@ -14,6 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import scipy.signal as sig
 
 from drivers.emulator import EmulatorConfig, StageModel, emulator_config_from_bench
 from drivers.emulator.calibration import (
@@ -93,6 +94,7 @@ def main() -> None:
               f"{hysteresis_width(r_um, y_um):6.2f} %")
     print(f"  ({time.perf_counter() - t0:.2f} s)")
     table2(cfg, ts)
+    small_signal_bandwidth(cfg, ts)
 
 
 def table2(cfg: EmulatorConfig, ts: float) -> None:
@@ -114,6 +116,41 @@ def table2(cfg: EmulatorConfig, ts: float) -> None:
         raw = hysteresis_width(r_um, y_um)
         sh, k = shifted_width(r_um, y_um, 100)
         print(f"  {name:10s} {raw:17.2f} {sh:17.2f} {k:4d} {PAPER_TABLE2_100HZ[name]:8.2f}")
+
+
+def _bandwidth_hz(cfg: EmulatorConfig, ts: float, ctrl: StepController) -> float:
+    """-3 dB of r -> y (H1 estimate) for 0.2 um rms band-limited noise about 25 um."""
+    model = StageModel(cfg, ts)
+    n = round(3.0 / ts)
+    rng = np.random.default_rng(1)
+    bb, aa = sig.butter(4, [1.0, 5000.0], btype="band", fs=1 / ts)
+    w = sig.lfilter(bb, aa, rng.standard_normal(n))
+    r = 25.0 * 0.148 + w * (0.2 * 0.148 / np.std(w))
+    y = np.empty(n)
+    held = 0.0
+    for k, rk in enumerate(r.tolist()):
+        yk = model.sample_and_apply_volts(held)
+        y[k] = yk
+        held = ctrl.step(rk, yk)[2]
+    s0 = round(0.5 / ts)
+    f, pxy = sig.csd(r[s0:], y[s0:], fs=1 / ts, nperseg=4096)
+    _, pxx = sig.welch(r[s0:], fs=1 / ts, nperseg=4096)
+    mag = np.abs(pxy / pxx)
+    mag /= mag[(f > 5) & (f < 20)].mean()
+    return float(f[np.argmax((mag < 10 ** (-3 / 20)) & (f > 20))])
+
+
+def small_signal_bandwidth(cfg: EmulatorConfig, ts: float) -> None:
+    """PI+DPF bandwidth from a white-noise run: does the hysteresis change the small signal?"""
+    def ctrl() -> StepController:
+        return PIDPF(0.3, 2800.0, ts, 0.0, 10.0, dpf=DPF(0.3292, delay_taps(2.1721e-4, ts, 1)))
+
+    raw = replace(cfg, hysteresis=replace(cfg.hysteresis, unit_small_signal=False))
+    print()
+    print("PI+DPF bandwidth, 0.2 um rms noise about 25 um (H1, 4.9 Hz bins), Hz:")
+    for name, c in (("ideal stage", cfg.ideal_copy()), ("all effects, unit_small_signal", cfg),
+                    ("all effects, raw v = u - h", raw)):
+        print(f"  {name:32s} {_bandwidth_hz(c, ts, ctrl()):8.1f}")
 
 
 if __name__ == "__main__":
