@@ -320,6 +320,7 @@ def run(
             "steps": str(res.steps), "overruns": str(res.overruns),
             "missing_samples": str(res.missing), "late_samples": str(res.late),
             "ramp_steps": str(res.ramp), "message": msg,
+            **{key: str(v) for key, v in res.box_counters.items()},
         })
     return RunResult(path=path, stop_reason=reason.text, exit_code=reason.exit_code,
                      steps=res.steps, message=msg, run_id=rid, overruns=res.overruns,
@@ -337,6 +338,7 @@ class _LoopOut:
     missing: int
     late: int
     last_k: int
+    box_counters: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any,
@@ -475,5 +477,11 @@ def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any
             n_ramp += 1
     if progress is not None:
         progress(1.0)
+    try:
+        h = box.health()
+        counters = {"box_sent": h.sent, "box_received": h.received, "box_late": h.late,
+                    "box_lost": h.lost, "box_bad": h.bad}
+    except Exception as exc:  # the box may be gone; the run's result still gets written
+        counters = {"box_health_error": str(exc)}
     return _LoopOut(reason, detail, k, n_ramp, overruns, guard.missing_total,
-                    guard.late_total, k - 1)
+                    guard.late_total, k - 1, counters)
