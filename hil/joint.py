@@ -4,14 +4,17 @@ Goal: the largest discrete-time -3 dB bandwidth (the *smallest* over the plants
 given, e.g. the nominal and the loaded stage) with, on every plant at once and
 for the loop exactly as the bench runs it (:mod:`hil.predict_dt`):
 ``GM >= gm_db``, ``PM >= pm_deg`` (margins of the discrete loop gain) and a
-closed-loop peak ``<= peak_db``. Every candidate that is accepted is confirmed
+closed-loop peak ``<= peak_db`` -- both ``max |T|`` and the passband ripple
+(:func:`hil.locus.batch_closed_loop`: no resonance sitting on a dip, which
+would pass a -2.9 dB trough off as bandwidth). Every candidate that is accepted is confirmed
 stable by the eigenvalues of the sampled closed loop *and* by the rightmost
 root of the continuous PI+DPF DDE (:func:`hil.roots.rightmost_roots`).
 
 Method: for a given ``(g, tau)`` the best ``(kp, ki)`` comes from the margin
 regions of the discrete loci (:func:`hil.locus.best_point`, vectorised). The
-outer ``(g, tau)`` search is a coarse grid, then Nelder-Mead from the best
-grid points, then a final check of the winner on the full-resolution models.
+outer ``(g, tau)`` search is a coarse grid (``log g`` by ``tau``), then
+Nelder-Mead from the best grid points in the same coordinates, then a final
+check of the winner on the full-resolution models.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from hil.errors import DesignError
-from hil.locus import Choice, best_point, margin_region
+from hil.locus import Choice, best_point, margin_region, ripple_db
 from hil.plant import Plant
 from hil.predict_ct import closed_loop_dde, predict_continuous, spectral_abscissa
 from hil.predict_dt import BenchTiming, Zoh, closed_loop, discrete_model, predict_discrete, zoh
@@ -37,9 +40,9 @@ class JointSpec:
     gm_db: float = 6.0
     pm_deg: float = 60.0
     peak_db: float = 1.0
-    g_range: tuple[float, float] = (0.0, 1.2)
-    tau_samples: tuple[float, float] = (1.0, 16.0)
-    grid: tuple[int, int] = (5, 7)
+    g_range: tuple[float, float] = (0.01, 1.2)
+    tau_samples: tuple[float, float] = (0.25, 12.0)
+    grid: tuple[int, int] = (6, 7)
     starts: int = 2
     max_evals: int = 30
     freq_points: int = 800
@@ -113,6 +116,8 @@ def _active(per_plant: list[dict[str, Any]], spec: JointSpec) -> list[str]:
             out.append(f"PM {d['pm_deg']:.1f} deg on {pp['plant']}")
         if spec.peak_db - d["peak_db"] < 0.1:
             out.append(f"peak {d['peak_db']:.2f} dB on {pp['plant']}")
+        if spec.peak_db - pp["discrete_ripple_db"] < 0.1:
+            out.append(f"passband ripple {pp['discrete_ripple_db']:.2f} dB on {pp['plant']}")
     return out
 
 
@@ -157,8 +162,12 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
         return cache[key]
 
     g_lo, g_hi = sp.g_range
+    if not 0 < g_lo < g_hi:
+        raise DesignError(f"joint design: g range must satisfy 0 < lo < hi, got {sp.g_range}")
     t_lo, t_hi = sp.tau_samples
-    pts = [(float(g), float(t)) for g in np.linspace(g_lo, g_hi, sp.grid[0])
+    # g on a log scale: for small tau the DPF is a velocity feedback of gain g tau, and
+    # the good designs lie along g tau ~ const, from g ~ 0.05 to g ~ 1
+    pts = [(float(g), float(t)) for g in np.geomspace(g_lo, g_hi, sp.grid[0])
            for t in np.linspace(t_lo, t_hi, sp.grid[1])]
     scored = []
     for g, t in pts:
@@ -170,17 +179,17 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
                           f"GM >= {sp.gm_db} dB, PM >= {sp.pm_deg} deg, peak <= {sp.peak_db} dB "
                           "constraints on every plant")
     scored.sort(reverse=True)
-    span = np.array([g_hi - g_lo, t_hi - t_lo])
-    base = np.array([g_lo, t_lo])
+    span = np.array([np.log(g_hi / g_lo), t_hi - t_lo])
+    base = np.array([np.log(g_lo), t_lo])
 
     def objective(v: np.ndarray) -> float:
-        g, t = base + np.clip(v, 0.0, 1.0) * span
-        c = evaluate(float(g), float(t))
+        lg, t = base + np.clip(v, 0.0, 1.0) * span
+        c = evaluate(float(np.exp(lg)), float(t))
         return 0.0 if c is None else -c.bandwidth_hz
 
     step = np.array([1.0 / (sp.grid[0] - 1), 1.0 / (sp.grid[1] - 1)])
     for _, g, t in scored[:sp.starts]:
-        v0 = (np.array([g, t]) - base) / span
+        v0 = (np.array([np.log(g), t]) - base) / span
         simplex = np.array([v0, v0 + np.array([step[0] / 2, 0.0]),
                             v0 + np.array([0.0, step[1] / 2])])
         minimize(objective, v0, method="Nelder-Mead",
@@ -195,9 +204,11 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
         if c is None:
             continue
         per: list[dict[str, Any]] = []
-        for p in plants:
+        for p, zd in zip(plants, zohs, strict=True):
+            dm = discrete_model(p, g, tau_s, timing, zd=zd)
             per.append({"plant": p.name,
                         "discrete": predict_discrete(p, g, tau_s, c.kp, c.ki, timing),
+                        "discrete_ripple_db": ripple_db(dm, c.kp, c.ki),
                         "continuous": predict_continuous(p, g, tau_s, c.kp, c.ki)})
         ok = all(pp["discrete"]["stable"] and pp["continuous"]["stable"] for pp in per)
         ok &= all(pp["discrete"]["gm_db"] >= sp.gm_db - 1e-6

@@ -250,8 +250,18 @@ def peak_db(model: FreqModel, kp: float, ki: float) -> float:
     return float(20 * np.log10(np.max(np.abs(model.closed(kp, ki)))))
 
 
-def batch_closed_loop(model: FreqModel, kp: ArrayLike, ki: ArrayLike) -> tuple[FArr, FArr]:
-    """Bandwidth (rad/s, grid resolution, log-interpolated) and peak (dB) for many gains at once.
+def _ripple(mag: FArr, i_bw: NDArray[np.int_], has: NDArray[np.bool_]) -> FArr:
+    """Largest rise of ``|T|`` (dB) over its lowest value at lower frequency, in the passband."""
+    mdb = 20 * np.log10(mag)
+    rise = mdb - np.minimum.accumulate(mdb, axis=1)
+    cols = np.arange(mag.shape[1])[None, :]
+    limit = np.where(has, i_bw, mag.shape[1])[:, None]
+    return np.asarray(np.where(cols < limit, rise, 0.0).max(axis=1), dtype=float)
+
+
+def batch_closed_loop(model: FreqModel, kp: ArrayLike,
+                      ki: ArrayLike) -> tuple[FArr, FArr, FArr]:
+    """Bandwidth, peak and passband ripple for many gains at once.
 
     Parameters
     ----------
@@ -261,8 +271,16 @@ def batch_closed_loop(model: FreqModel, kp: ArrayLike, ki: ArrayLike) -> tuple[F
 
     Returns
     -------
-    bw, peak : ndarray
-        ``bw = w_max`` where ``|T|`` never drops below -3 dB.
+    bw : ndarray
+        -3 dB bandwidth, rad/s (grid resolution, log-interpolated); ``w_max``
+        where ``|T|`` never drops below -3 dB.
+    peak : ndarray
+        ``max |T|``, dB.
+    ripple : ndarray
+        Below the bandwidth, the largest rise of ``|T|`` above its lowest value
+        at a lower frequency, dB (the peak of a resonance that sits on a dip;
+        0 for a monotone response). A dip to -2.9 dB followed by a resonance
+        would otherwise pass for a wide "bandwidth".
     """
     kpa = np.ravel(np.asarray(kp, dtype=float))
     kia = np.ravel(np.asarray(ki, dtype=float))
@@ -281,7 +299,12 @@ def batch_closed_loop(model: FreqModel, kp: ArrayLike, ki: ArrayLike) -> tuple[F
     frac = np.where(m0 != m1, (m0 - _MINUS_3DB) / np.where(m0 != m1, m0 - m1, 1.0), 0.0)
     bw = np.exp(lw[i0] + np.clip(frac, 0, 1) * (lw[i] - lw[i0]))
     bw = np.where(has, bw, model.w_max)
-    return bw, peak
+    return bw, peak, _ripple(mag, i, has)
+
+
+def ripple_db(model: FreqModel, kp: float, ki: float) -> float:
+    """Passband ripple of ``|T|`` for one point (see :func:`batch_closed_loop`)."""
+    return float(batch_closed_loop(model, [kp], [ki])[2][0])
 
 
 # ---------------------------------------------------------------- locus
@@ -515,8 +538,9 @@ def best_point(loops: list[tuple[FreqModel, Region]], peak_db_max: float = 1.0,
                n: int = 41, rounds: int = 4) -> Choice:
     """The PI point that maximises the *smallest* bandwidth over several loops.
 
-    Every loop must hold its region's margins (checked directly) and keep its
-    peak under ``peak_db_max``; ``stability(kp, ki)`` confirms the survivor.
+    Every loop must hold its region's margins (checked directly) and keep both
+    its peak and its passband ripple (:func:`batch_closed_loop`) under
+    ``peak_db_max``; ``stability(kp, ki)`` confirms the survivor.
     The returned margins and peak are the worst over the loops.
 
     Raises
@@ -544,8 +568,8 @@ def best_point(loops: list[tuple[FreqModel, Region]], peak_db_max: float = 1.0,
             bw = np.full(kp_c.size, np.inf)
             pk = np.full(kp_c.size, -np.inf)
             for mod, _ in loops:
-                b1, p1 = batch_closed_loop(mod, kp_c, ki_c)
-                bw, pk = np.minimum(bw, b1), np.maximum(pk, p1)
+                b1, p1, r1 = batch_closed_loop(mod, kp_c, ki_c)
+                bw, pk = np.minimum(bw, b1), np.maximum(pk, np.maximum(p1, r1))
             evaluated += kp_c.size
             for j in np.argsort(-bw)[:200]:
                 if pk[j] > peak_db_max:
@@ -580,16 +604,15 @@ def _verify(loops: list[tuple[FreqModel, Region]], kp: float, ki: float, peak_db
         if not res.ok:
             return None
         pk = peak_db(mod, kp, ki)
-        if pk > peak_db_max:
+        if pk > peak_db_max or ripple_db(mod, kp, ki) > peak_db_max:
             return None
         bws.append(bandwidth(mod, kp, ki))
         pks.append(pk)
         ms.append(res.margins)
     if stability is not None and not stability(kp, ki):
         return None
-    worst = min(ms, key=lambda m: (m.gm_db - 0.0) / 6.0 + m.pm_deg / 60.0)
     gm = min(ms, key=lambda m: m.gm_db)
     pm = min(ms, key=lambda m: m.pm_deg)
     margins = Margins(gm.gm_db, gm.w_pc, pm.pm_deg, pm.w_gc,
-                      worst.phase_crossings, worst.gain_crossings)
+                      gm.phase_crossings, pm.gain_crossings)
     return Choice(kp, ki, min(bws) / (2 * np.pi), max(pks), margins, evaluated)

@@ -192,3 +192,13 @@ def test_bad_margins_and_no_crossing(plant: Plant) -> None:
     first_order = Plant.from_coeffs([1.0], [1.0, 10.0])
     with pytest.raises(DesignError, match="no critical frequency"):
         locus.critical_frequency(locus.continuous_model(first_order))
+
+
+def test_passband_ripple_sees_a_resonance_on_a_dip() -> None:
+    db = np.array([[0.0, -1.0, -2.5, -1.0, -4.0, 2.0],    # dip, re-rise 1.5 dB, then -3 dB
+                   [0.0, 0.5, 0.8, -1.0, -3.5, -9.0]])    # monotone after a 0.8 dB peak
+    mag = 10 ** (db / 20)
+    below = mag < 10 ** (-3 / 20)
+    i = np.argmax(below, axis=1)
+    r = locus._ripple(mag, i, below[np.arange(2), i])
+    np.testing.assert_allclose(r, [1.5, 0.8], atol=1e-12)

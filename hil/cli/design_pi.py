@@ -208,7 +208,7 @@ def cmd_joint(args: argparse.Namespace) -> int:
     spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db)
     if args.quick:
         spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db,
-                         grid=(3, 4), starts=1, max_evals=10)
+                         grid=(4, 4), starts=1, max_evals=12)
     res = joint_design([design.plant, loaded], timing, spec, baseline=PAPER_GAINS)
     out = res.to_dict()
     if args.out:
