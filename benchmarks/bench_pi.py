@@ -1,0 +1,79 @@
+"""Benchmark: a full ``hil design pi`` plus ``hil design check`` run, and their parts.
+
+Run: ``.venv/bin/python benchmarks/bench_pi.py``. Prints seconds (wall, best of N)
+side by side; no targets are asserted (the issue asks for the figure). Interactive
+use wants the pair under ~2 s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from hil.bench import load_bench
+from hil.cli import main
+from hil.designfile import load_design
+from hil.locus import best_in_region, continuous_model, margin_region
+from hil.predict_ct import predict_continuous
+from hil.predict_dt import BenchTiming, predict_discrete
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def best_of(fn: Callable[[], object], n: int = 3) -> float:
+    """Best wall time of ``n`` runs, s."""
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def run_cli(argv: list[str]) -> None:
+    with contextlib.redirect_stdout(io.StringIO()):
+        rc = main(argv)
+    if rc != 0:
+        raise SystemExit(f"hil {' '.join(argv)} failed with {rc}")
+
+
+def bench() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        design = Path(tmp) / "d.yaml"
+        shutil.copy(ROOT / "designs/paper-pi-dpf.yaml", design)
+        d = load_design(design)
+        timing = BenchTiming.from_bench(load_bench(ROOT / "benches/emulated.yaml"))
+        p, g, tau = d.plant, d.g, d.tau_s
+        rows = [
+            ("pi (given point 0.3, 2800)",
+             lambda: run_cli(["design", "pi", "--design", str(design), "--kp", "0.3",
+                              "--ki", "2800"])),
+            ("pi (auto, largest bandwidth)",
+             lambda: run_cli(["design", "pi", "--design", str(design)])),
+            ("check (continuous + discrete)",
+             lambda: run_cli(["design", "check", "--design", str(design), "--json"])),
+            ("  part: continuous model + region",
+             lambda: margin_region(continuous_model(p, g, tau), 6.0, 60.0)),
+            ("  part: auto choice in the region",
+             lambda: best_in_region(continuous_model(p, g, tau),
+                                    margin_region(continuous_model(p, g, tau), 6.0, 60.0))),
+            ("  part: continuous prediction", lambda: predict_continuous(p, g, tau, 0.3, 2800.0)),
+            ("  part: discrete prediction",
+             lambda: predict_discrete(p, g, tau, 0.3, 2800.0, timing)),
+        ]
+        results = [(name, best_of(fn)) for name, fn in rows]
+    print(f"{'step':40s}{'seconds':>10s}")
+    for name, sec in results:
+        print(f"{name:40s}{sec:10.3f}")
+    total = results[1][1] + results[2][1]
+    print(f"{'full pi (auto) + check':40s}{total:10.3f}   (interactive target < 2 s: "
+          f"{'met' if total < 2 else 'missed'})")
+
+
+if __name__ == "__main__":
+    bench()
