@@ -149,6 +149,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     """``hil design check``."""
     design = load_design(args.design)
     timing, bench_path = _timing(args.bench)
+    if args.plant:
+        if args.write:
+            raise ConfigError("--plant with --write: the design file keeps its own plant's "
+                              "predictions; expected one of the two")
+        design = Design(plant=load_plant(args.plant), sections=design.sections,
+                        source=design.source)
     pred = predictions(design, timing, bench_path)
     if args.write:
         design.sections["predictions"] = clean(pred)
@@ -273,6 +279,8 @@ def register(sub: Any) -> None:
     c = sub.add_parser("check", help="predict the closed loop, continuous and as the bench runs")
     c.add_argument("--design", required=True)
     c.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
+    c.add_argument("--plant", help="predict the design's gains on another plant file "
+                                   "(e.g. designs/stage-loaded.yaml)")
     c.add_argument("--write", action="store_true", help="record the predictions in the design")
     c.add_argument("--plot", metavar="DIR", help="write closed-loop Bode and step PNGs here")
     c.add_argument("--json", action="store_true")
