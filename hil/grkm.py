@@ -1,0 +1,309 @@
+"""Floquet multipliers of ``x' = A x + B x(t - tau)`` by GRKM (paper, Appendix A).
+
+The delay ``tau`` is cut into ``m`` intervals of ``h = tau / m``. Over one delay
+period the state samples ``y_0..y_m`` of the new period follow from those of
+the old one, ``z_0..z_m`` (the delayed values), and from ``y_0 = z_m``, by
+pairs of steps ``i = 0 .. m/2 - 1``:
+
+* odd point, classical RK4 with the mid value of the delayed state taken by
+  three-point Lagrange interpolation, eqs. (35)-(38)::
+
+    y_{2i+1} = e^{Ah} y_{2i} + F_0 z_{2i} + F_1 z_{2i+1} + F_2 z_{2i+2}
+
+  with ``F_0 = h/6 e^{Ah} B + h/6 4 e^{Ah/2} B 3/8``,
+  ``F_1 = h/6 4 e^{Ah/2} B 3/4 + h/6 B``, ``F_2 = -h/6 4 e^{Ah/2} B / 8``;
+* even point, Simpson's rule over two intervals, eqs. (34), (39)::
+
+    y_{2i+2} = e^{2Ah} y_{2i} + h/3 (e^{2Ah} B z_{2i} + 4 e^{Ah} B z_{2i+1} + B z_{2i+2})
+
+Stacked, this is ``P Y = Q Z`` (eq. 40), with ``P`` block lower triangular
+(identity diagonal, ``-e^{Ah}``, ``-e^{2Ah}`` below it) and ``Q`` holding the
+``F``/``G`` blocks and the identity that carries ``z_m`` to ``y_0``. The
+Floquet transition matrix is ``Phi = P^{-1} Q`` (eq. 43), of
+``(m+1) x (m+1)`` blocks of size n, and the exponents are
+``lambda = ln(mu) / tau`` (eq. 11). ``m`` must be even (eq. 33 pairs the steps).
+
+Two exact rewrites keep this fast and accurate; neither changes the method:
+
+* ``A`` and ``B`` are balanced by one diagonal similarity (the companion form
+  of a stage has entries from 1 to 1e11), which leaves every root unchanged;
+* when ``rank B = r < n`` (DPF: r = 1), ``Q = U V^T`` with ``(m+1) r + n``
+  columns, and the nonzero eigenvalues of ``P^{-1} U V^T`` are those of the
+  small matrix ``V^T P^{-1} U``. :func:`floquet_matrix` builds the full ``Phi``
+  for reference; :func:`multipliers` uses the small one when it is smaller.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "DEFAULT_M",
+    "MAX_H_RHO",
+    "auto_m",
+    "balance",
+    "exponents",
+    "floquet_matrix",
+    "multipliers",
+    "reduced_floquet_matrix",
+]
+
+#: default number of intervals. On the paper's stage the raw GRKM root has a relative
+#: error ~1e-7 at m = 20 (6e-9 at m = 40); :func:`hil.roots.rightmost_roots` refines it
+#: by Newton to ~1e-15, and one evaluation stays well under 1 ms (benchmarks/bench_dpf.py).
+DEFAULT_M = 20
+#: with the default m, intervals are made short enough that h * |eig| <= this
+MAX_H_RHO = 0.5
+
+
+def _check(A: ArrayLike, B: ArrayLike, tau_s: float, m: int) -> tuple[
+    NDArray[np.float64], NDArray[np.float64]
+]:
+    a = np.atleast_2d(np.asarray(A, dtype=float))
+    b = np.atleast_2d(np.asarray(B, dtype=float))
+    if a.ndim != 2 or a.shape[0] != a.shape[1] or b.shape != a.shape:
+        raise ValueError(f"A and B: expected two square matrices of one size, got "
+                         f"{a.shape} and {b.shape}")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError("A and B: expected finite entries")
+    if not (np.isfinite(tau_s) and tau_s > 0):
+        raise ValueError(f"tau_s: expected a finite delay > 0, got {tau_s!r}")
+    if m < 2 or m % 2:
+        raise ValueError(f"m: expected an even number of intervals >= 2, got {m!r}")
+    return a, b
+
+
+def auto_m(tau_s: float, rho: float, m: int = DEFAULT_M) -> int:
+    """The number of intervals to use: ``m``, raised (to an even number) so that
+    ``h |lambda| <= MAX_H_RHO`` for roots of modulus ``rho`` (at most 160).
+
+    Parameters
+    ----------
+    tau_s : float
+        Delay, s.
+    rho : float
+        Modulus scale of the roots of interest, rad/s (e.g. ``max |eig(A + B)|``).
+    m : int
+        Lower bound (even).
+
+    Returns
+    -------
+    int
+    """
+    need = int(min(np.ceil(tau_s * rho / MAX_H_RHO), 160.0))
+    need += need % 2
+    return max(m, need)
+
+
+def balance(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Balance ``A`` and ``B`` by one diagonal similarity ``D^{-1} (.) D``.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        The DDE's matrices.
+
+    Returns
+    -------
+    A_bal, B_bal : ndarray
+        ``D^{-1} A D`` and ``D^{-1} B D``; the characteristic roots are unchanged.
+    """
+    a = np.asarray(A, dtype=float)
+    b = np.asarray(B, dtype=float)
+    _, (scale, _) = sla.matrix_balance(np.abs(a) + np.abs(b), permute=False, separate=True)
+    d = np.asarray(scale, dtype=float)
+    return a * d[None, :] / d[:, None], b * d[None, :] / d[:, None]
+
+
+def _blocks(a: NDArray[np.float64], b: NDArray[np.float64], h: float) -> tuple[
+    NDArray[np.float64], NDArray[np.float64], list[NDArray[np.float64]],
+    list[NDArray[np.float64]]
+]:
+    """e^{Ah}, e^{2Ah}, and the (left factors of the) F and G blocks of eqs. (38), (39)."""
+    e_half = sla.expm(a * (h / 2.0))
+    e1 = e_half @ e_half
+    e2 = e1 @ e1
+    eye = np.eye(a.shape[0])
+    # left factors L such that the block is L @ B
+    f_left = [h / 6.0 * e1 + h / 6.0 * 4.0 * e_half * (3.0 / 8.0),
+              h / 6.0 * 4.0 * e_half * (3.0 / 4.0) + h / 6.0 * eye,
+              h / 6.0 * 4.0 * e_half * (-1.0 / 8.0)]
+    g_left = [h / 3.0 * e2, h / 3.0 * 4.0 * e1, h / 3.0 * eye]
+    return e1, e2, f_left, g_left
+
+
+def floquet_matrix(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DEFAULT_M, *,
+                   balanced: bool = True) -> NDArray[np.float64]:
+    """The full Floquet transition matrix ``Phi = P^{-1} Q`` of eq. (43).
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s (> 0).
+    m : int
+        Number of intervals (even).
+    balanced : bool
+        Apply :func:`balance` first (same eigenvalues, better conditioned).
+
+    Returns
+    -------
+    ndarray, shape ((m+1) n, (m+1) n)
+    """
+    a, b = _check(A, B, tau_s, m)
+    if balanced:
+        a, b = balance(a, b)
+    n = a.shape[0]
+    h = tau_s / m
+    e1, e2, f_left, g_left = _blocks(a, b, h)
+    N = (m + 1) * n
+    P = np.eye(N)
+    Q = np.zeros((N, N))
+    Q[0:n, m * n:(m + 1) * n] = np.eye(n)
+
+    def blk(i: int) -> slice:
+        return slice(i * n, (i + 1) * n)
+
+    for i in range(m // 2):
+        r1, r2 = 2 * i + 1, 2 * i + 2
+        P[blk(r1), blk(2 * i)] = -e1
+        P[blk(r2), blk(2 * i)] = -e2
+        for c in range(3):
+            Q[blk(r1), blk(2 * i + c)] = f_left[c] @ b
+            Q[blk(r2), blk(2 * i + c)] = g_left[c] @ b
+    out = np.asarray(np.linalg.solve(P, Q), dtype=np.float64)
+    return out
+
+
+def reduced_floquet_matrix(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DEFAULT_M, *,
+                           rank_tol: float = 1e-12, balanced: bool = True) -> NDArray[
+                               np.float64]:
+    """``V^T P^{-1} U`` where ``Q = U V^T``: same nonzero eigenvalues as ``Phi``.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s (> 0).
+    m : int
+        Number of intervals (even).
+    rank_tol : float
+        Singular values of ``B`` below ``rank_tol * max`` count as zero.
+    balanced : bool
+        Apply :func:`balance` first (pass False if ``A``, ``B`` already are).
+
+    Returns
+    -------
+    ndarray, shape ((m+1) r + n, (m+1) r + n)
+        With ``r = rank(B)`` after balancing.
+    """
+    a, b = _check(A, B, tau_s, m)
+    if balanced:
+        a, b = balance(a, b)
+    n = a.shape[0]
+    h = tau_s / m
+    u_b, sv, vt_b = np.linalg.svd(b)
+    r = int(np.sum(sv > rank_tol * max(float(sv[0]) if sv.size else 0.0, 1e-300)))
+    ub = u_b[:, :r] * sv[:r]          # B = ub @ vb^T
+    vbt = vt_b[:r, :]
+    e1, e2, f_left, g_left = _blocks(a, b, h)
+    fu = [f @ ub for f in f_left]
+    gu = [g @ ub for g in g_left]
+    k = (m + 1) * r + n
+    half = m // 2
+    # Block rows of W = P^{-1} U, shape (block row, n, column). Columns: r per delayed
+    # sample z_s, s = 2q + p laid out as (q, p) (q = 0..half, p = 0, 1; the (half, 1)
+    # slot is padding), then n for the identity that carries z_m to y_0.
+    pw = np.empty((half + 1, n, n))
+    pw[0] = np.eye(n)
+    for j in range(1, half + 1):
+        pw[j] = pw[j - 1] @ e2
+    # even rows: y_{2i} = E2^i y_0 + sum_{l<i} E2^{i-1-l} (G-blocks of pair l); with
+    # T[i-1, l] = E2^{i-1-l} (l <= i-1), a lower-triangular block Toeplitz matrix
+    padded = np.concatenate([np.zeros((half - 1, n, n)), pw[:half]])
+    win = np.lib.stride_tricks.sliding_window_view(padded, half, axis=0)  # (half, n, n, half)
+    toep = win[..., ::-1]                                                  # T[i', a, b, l]
+    even = np.zeros((half + 1, n, half + 1, 2, r))
+    even[1:, :, :half, 0, :] = np.einsum("iabl,bk->ialk", toep, gu[0])
+    even[1:, :, :half, 1, :] = np.einsum("iabl,bk->ialk", toep, gu[1])
+    even[1:, :, 1:, 0, :] += np.einsum("iabl,bk->ialk", toep, gu[2])
+    cols = (half + 1) * 2 * r
+    even_w = np.concatenate([even.reshape(half + 1, n, cols), pw], axis=2)
+    # odd rows: y_{2i+1} = E1 y_{2i} + (F-blocks of pair i)
+    odd = np.einsum("ab,ibk->iak", e1, even_w[:half])
+    ar = np.arange(half)
+    odd_f = np.zeros((half, n, half + 1, 2, r))
+    odd_f[ar, :, ar, 0, :] = fu[0]
+    odd_f[ar, :, ar, 1, :] = fu[1]
+    odd_f[ar, :, ar + 1, 0, :] = fu[2]
+    odd[:, :, :cols] += odd_f.reshape(half, n, cols)
+    W_full = np.empty((m + 1, n, cols + n))
+    W_full[0::2] = even_w
+    W_full[1::2] = odd
+    keep = np.r_[0:(m + 1) * r, cols:cols + n]        # drop the padding slot's columns
+    W = W_full[:, :, keep]
+    top = np.einsum("rn,lnk->lrk", vbt, W).reshape((m + 1) * r, k)
+    out: NDArray[np.float64] = np.vstack([top, W[m]])
+    return out
+
+
+def multipliers(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DEFAULT_M, *,
+                balanced: bool = False) -> NDArray[np.complex128]:
+    """Floquet multipliers ``mu`` (eigenvalues of ``Phi``), by decreasing modulus.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s (> 0).
+    m : int
+        Number of intervals (even).
+    balanced : bool
+        Whether ``A``, ``B`` are balanced already (see :func:`balance`).
+
+    Returns
+    -------
+    ndarray of complex
+        The nonzero multipliers (those of the smaller of ``Phi`` and its reduction),
+        sorted by decreasing ``|mu|``.
+    """
+    a, b = _check(A, B, tau_s, m)
+    if not balanced:
+        a, b = balance(a, b)
+    n = a.shape[0]
+    sv = np.linalg.svd(b, compute_uv=False)
+    r = int(np.sum(sv > 1e-12 * max(float(sv[0]), 1e-300)))
+    if (m + 1) * r + n < (m + 1) * n:
+        mat = reduced_floquet_matrix(a, b, tau_s, m, balanced=False)
+    else:
+        mat = floquet_matrix(a, b, tau_s, m, balanced=False)
+    mu = np.linalg.eigvals(mat)
+    mu = mu[np.abs(mu) > 1e-300]
+    out: NDArray[np.complex128] = mu[np.argsort(-np.abs(mu), kind="stable")]
+    return out.astype(np.complex128)
+
+
+def exponents(mu: ArrayLike, tau_s: float, branch: int = 0) -> NDArray[np.complex128]:
+    """Floquet exponents ``lambda = (ln(mu) + 2 pi j branch) / tau`` (eq. 11).
+
+    Parameters
+    ----------
+    mu : array_like of complex
+        Multipliers.
+    tau_s : float
+        Delay, s.
+    branch : int
+        Branch ``k`` of the complex logarithm (0 = principal, ``|Im| <= pi / tau``).
+
+    Returns
+    -------
+    ndarray of complex
+    """
+    mu_a = np.asarray(mu, dtype=np.complex128)
+    out: NDArray[np.complex128] = (np.log(mu_a) + 2j * np.pi * branch) / tau_s
+    return out

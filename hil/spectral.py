@@ -1,0 +1,136 @@
+"""Reference roots by Chebyshev collocation of the infinitesimal generator.
+
+An independent method (Breda, Maset and Vermiglio's pseudospectral
+discretisation) used by the tests and the benchmark to check
+:mod:`hil.grkm` and :mod:`hil.roots`. The state of ``x' = A x + B x(t - tau)``
+is the history ``phi`` on ``[-tau, 0]``; its generator acts as ``phi -> phi'``
+with the domain condition ``phi'(0) = A phi(0) + B phi(-tau)``. Collocating
+``phi`` at the N + 1 Chebyshev points ``theta_j = tau (cos(j pi / N) - 1) / 2``
+gives an ``(N+1) n`` square matrix whose eigenvalues converge to the
+characteristic roots with spectral accuracy (for the rightmost ones).
+
+No GRKM, no Newton step and no branch choice is involved: the eigenvalues are
+the roots themselves, not logarithms of multipliers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["cheb_diff", "generator_matrix", "reference_roots"]
+
+
+def cheb_diff(N: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Chebyshev points ``x_j = cos(j pi / N)`` and the differentiation matrix on them.
+
+    Parameters
+    ----------
+    N : int
+        Polynomial degree (``N + 1`` points), ``N >= 1``.
+
+    Returns
+    -------
+    x : ndarray, shape (N + 1,)
+        Points, from 1 down to -1.
+    D : ndarray, shape (N + 1, N + 1)
+        ``(D f)(x_i) = p'(x_i)`` for the interpolant ``p`` of ``f``.
+    """
+    if N < 1:
+        raise ValueError(f"N: expected >= 1, got {N!r}")
+    j = np.arange(N + 1)
+    x = np.cos(np.pi * j / N)
+    c = np.where((j == 0) | (j == N), 2.0, 1.0) * (-1.0) ** j
+    dx = x[:, None] - x[None, :]
+    D = np.outer(c, 1.0 / c) / (dx + np.eye(N + 1))
+    D -= np.diag(D.sum(axis=1))  # negative-sum trick for the diagonal
+    return x, D
+
+
+def generator_matrix(A: ArrayLike, B: ArrayLike, tau_s: float, N: int) -> NDArray[np.float64]:
+    """The collocated infinitesimal generator, shape ``((N + 1) n, (N + 1) n)``.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s (> 0).
+    N : int
+        Chebyshev degree.
+
+    Returns
+    -------
+    ndarray
+        Block row 0 is ``[A, 0, ..., 0, B]`` (the domain condition at ``theta = 0``),
+        block rows 1..N are ``(2 / tau) D[j, :] (x) I_n``.
+    """
+    a = np.atleast_2d(np.asarray(A, dtype=float))
+    b = np.atleast_2d(np.asarray(B, dtype=float))
+    if not (np.isfinite(tau_s) and tau_s > 0):
+        raise ValueError(f"tau_s: expected a finite delay > 0, got {tau_s!r}")
+    n = a.shape[0]
+    # one diagonal similarity for conditioning (x scaled by powers of a root size)
+    d = _scaling(a, b)
+    a = a * d[None, :] / d[:, None]
+    b = b * d[None, :] / d[:, None]
+    _, D = cheb_diff(N)
+    M = np.kron(D * (2.0 / tau_s), np.eye(n))
+    M[:n, :] = 0.0
+    M[:n, :n] = a
+    M[:n, N * n:] += b
+    return np.asarray(M, dtype=np.float64)
+
+
+def _scaling(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Powers of two equalising row and column norms of |A| + |B| (a few sweeps)."""
+    c = np.abs(a) + np.abs(b)
+    n = c.shape[0]
+    d = np.ones(n)
+    for _ in range(20):
+        changed = False
+        for i in range(n):
+            row = float(np.sum(c[i, :]) - c[i, i])
+            col = float(np.sum(c[:, i]) - c[i, i])
+            if row == 0.0 or col == 0.0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(row / col))
+            if f != 1.0:
+                d[i] *= f
+                c[:, i] *= f
+                c[i, :] /= f
+                changed = True
+        if not changed:
+            break
+    return d
+
+
+def reference_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
+                    N: int = 40) -> NDArray[np.complex128]:
+    """The ``count`` rightmost eigenvalues of the collocated generator.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s (> 0).
+    count : int
+        Number of roots (each conjugate-pair member counts).
+    N : int
+        Chebyshev degree; 40 resolves roots with ``|lambda| tau`` up to ~20 to
+        near machine precision.
+
+    Returns
+    -------
+    ndarray of complex128
+        Sorted by decreasing real part (``+Im`` first within a pair). Only
+        eigenvalues with ``|lambda| tau <= N / 2`` are kept: above that the
+        collocation does not resolve the root and its eigenvalues are spurious.
+    """
+    M = generator_matrix(A, B, tau_s, N)
+    ev = np.linalg.eigvals(M)
+    ev = ev[np.isfinite(ev) & (np.abs(ev) * tau_s <= N / 2.0)]
+    re = np.round(ev.real, 6)
+    out: NDArray[np.complex128] = ev[np.lexsort((-ev.imag, -re))][:count].astype(np.complex128)
+    return out
