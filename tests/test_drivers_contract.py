@@ -8,6 +8,7 @@ themselves against the protocol.
 
 from __future__ import annotations
 
+import socket
 import time
 from pathlib import Path
 from typing import Any
@@ -49,7 +50,11 @@ def _sniffer(bench_box: dict[str, Any]) -> can.BusABC:
     if c["interface"] == "virtual":
         return can.Bus(interface="virtual", channel=c["channel"])   # a standard virtual bus
     if c["interface"] == "udp_multicast":
-        return can.Bus(interface="udp_multicast", channel=c["channel"], **c.get("options", {}))
+        bus = can.Bus(interface="udp_multicast", channel=c["channel"], **c.get("options", {}))
+        # a big receive buffer, so the sniffer drops nothing while this machine is busy
+        with socket.fromfd(bus.fileno(), socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        return bus
     return can.Bus(interface="socketcan", channel=c["channel"])
 
 
