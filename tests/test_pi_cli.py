@@ -127,3 +127,20 @@ def test_joint_quick_beats_the_paper(tmp_path: Path, capsys: pytest.CaptureFixtu
         assert m.gm_db >= 6 - 1e-6 and m.pm_deg >= 60 - 1e-6
     assert d.sections["pi"]["chosen_by"] == "joint"
     assert d.sections["predictions"]["discrete"]["bandwidth_hz"] >= 1.5 * 765
+
+
+def test_pi_auto_on_the_sampled_loop(paper_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", "pi", "--design", str(paper_copy), "--model", "discrete",
+                 "--json"]) == 0
+    dt = _json(capsys)["predictions"]["discrete"]
+    assert dt["gm_db"] >= 6 - 1e-9 and dt["pm_deg"] >= 60 - 1e-9 and dt["peak_db"] <= 1 + 1e-9
+    assert dt["stable"] and dt["bandwidth_hz"] > 765.7   # beats the paper's gains as sampled
+
+
+def test_check_on_the_loaded_plant(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", "check", "--design", str(ROOT / "designs/paper-pi-dpf.yaml"),
+                 "--plant", str(ROOT / "designs/stage-loaded.yaml"), "--json"]) == 0
+    out = _json(capsys)
+    ref = predict_dt.predict_discrete(load_plant(ROOT / "designs/stage-loaded.yaml"), 0.3292,
+                                      2.1721e-4, 0.3, 2800.0, predict_dt.BenchTiming(5e-5))
+    assert out["discrete"]["bandwidth_hz"] == pytest.approx(ref["bandwidth_hz"], rel=1e-12)
