@@ -505,14 +505,20 @@ def timing_stats(run: Run) -> dict[str, Any] | None:
 # --------------------------------------------------------------------------- per run
 
 
-def run_metrics(run: Run) -> dict[str, Any]:
-    """Every metric that applies to ``run``, as JSON-able data."""
-    out: dict[str, Any] = {
+def run_info(run: Run) -> dict[str, Any]:
+    """What a run is (no metric), as JSON-able data."""
+    return {
         "file": str(run.path), "run_id": run.run_id, "experiment": run.experiment,
         "controller": run.controller, "kind": run.kind, "steps": run.steps,
         "ts_s": run.ts_s, "stop_reason": run.stop_reason, "truncated": run.truncated,
         "params": run.params,
     }
+
+
+def run_metrics(run: Run) -> dict[str, Any]:
+    """Every metric that applies to ``run``, as JSON-able data (LogError when the log
+    lacks what a metric needs, e.g. a run stopped before its measured window)."""
+    out = run_info(run)
     kind = run.kind
     if kind in ("triangle", "sine"):
         tw = tracked(run)

@@ -25,10 +25,21 @@ import numpy as np
 from hil import paper_values as paper
 from hil.errors import HilError, LogError
 from hil.logread import Run, read_run
-from hil.metrics import run_metrics
+from hil.metrics import run_info, run_metrics
 from hil.run_figures import CONTROLLER_ORDER, all_figures, is_loaded
 
 CONTROLLERS_I = ("pi", "pi+dpf")
+
+#: said in every report
+STATIC_NOTES = (
+    "e_m, e_rms: eqs. (26)-(28), k* searched over [0, T/Ts], over the whole periods of "
+    "the measured window, in % of max(r) - min(r).",
+    "h/H: x = r as notes/contracts.md defines it; 'lag removed' uses x = r(t - k*Ts). "
+    "In closed loop at 100 Hz the loop's lag opens the y(r) loop more than hysteresis "
+    "does; in open loop the shift removes part of the hysteresis itself.",
+    "The paper's Table II body is not in our copy: only its 100 Hz figures (from the "
+    "text) are known.",
+)
 
 
 @dataclass
@@ -40,11 +51,20 @@ class Reviewed:
 
 
 def review(paths: Iterable[str | Path]) -> list[Reviewed]:
-    """Read every file and compute its metrics (a LogError names a bad file)."""
+    """Read every file and compute its metrics.
+
+    A file that cannot be read raises LogError naming it. A run whose metrics cannot
+    be computed (say, stopped before its measured window) stays in the review with
+    ``m["error"]`` saying why; the tables skip it and the report lists it.
+    """
     out = []
     for p in paths:
         run = read_run(p)
-        out.append(Reviewed(run, run_metrics(run)))
+        try:
+            m = run_metrics(run)
+        except HilError as exc:
+            m = {**run_info(run), "error": str(exc)}
+        out.append(Reviewed(run, m))
     return out
 
 
@@ -61,6 +81,16 @@ def _pred_bandwidth(run: Run) -> dict[str, float | None]:
         bw = sec.get("bandwidth_hz") if isinstance(sec, dict) else None
         out[k] = float(bw) if isinstance(bw, int | float) else None
     return out
+
+
+def _pred_discrete(run: Run) -> dict[str, float]:
+    """Numbers of the design's discrete prediction (the loop as the bench runs it)."""
+    pred = run.design.get("predictions") or {}
+    sec = pred.get("discrete") if isinstance(pred, dict) else None
+    if not isinstance(sec, dict):
+        return {}
+    return {k: float(v) for k, v in sec.items()
+            if isinstance(v, int | float) and not isinstance(v, bool)}
 
 
 def _case(rv: Reviewed) -> str:
@@ -120,10 +150,14 @@ def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
         s = rv.m["step"]
         sp: dict[str, float] = (paper.STEP.get(rv.run.controller, {})
                                 if not is_loaded(rv.run) else {})
+        pd = _pred_discrete(rv.run) if not is_loaded(rv.run) else {}
         steps.append({"case": _case(rv), "run_id": rv.run.run_id, "step_um": s["step"],
                       "rise_s": s["rise_s"], "settling_s": s["settling_s"],
                       "overshoot_pct": s["overshoot_pct"], "paper_rise_s": sp.get("rise_s"),
-                      "paper_settling_s": sp.get("settling_s")})
+                      "paper_settling_s": sp.get("settling_s"),
+                      "predicted_rise_s": pd.get("rise_s"),
+                      "predicted_settling_s": pd.get("settling_s"),
+                      "predicted_overshoot_pct": pd.get("overshoot_pct")})
     order = {c: i for i, c in enumerate(("pi", "pi+dpf", "open-loop", "pi loaded",
                                          "pi+dpf loaded", "open-loop loaded"))}
     bandwidth.sort(key=lambda b: (order.get(b["case"], 9), b["run_id"]))
@@ -197,12 +231,14 @@ def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]
                 [[b["case"], _f(b["bandwidth_hz"]), _f(b["paper_hz"]),
                   _f(b["predicted_continuous_hz"]), _f(b["predicted_discrete_hz"]),
                   _f(b["peak_db"], 3), b["run_id"]] for b in summary["bandwidth"]]))
-    out.append(("Step response",
-                ["case", "step um", "rise ms", "paper", "settling ms", "paper", "overshoot %",
-                 "run"],
+    out.append(("Step response (ours | paper | design module's discrete prediction)",
+                ["case", "step um", "rise ms", "paper", "predicted", "settling ms", "paper",
+                 "predicted", "overshoot %", "predicted", "run"],
                 [[s["case"], _f(s["step_um"]), _f(s["rise_s"], 3, 1e3),
-                  _f(s["paper_rise_s"], 3, 1e3), _f(s["settling_s"], 3, 1e3),
-                  _f(s["paper_settling_s"], 3, 1e3), _f(s["overshoot_pct"], 3), s["run_id"]]
+                  _f(s["paper_rise_s"], 3, 1e3), _f(s["predicted_rise_s"], 3, 1e3),
+                  _f(s["settling_s"], 3, 1e3), _f(s["paper_settling_s"], 3, 1e3),
+                  _f(s["predicted_settling_s"], 3, 1e3), _f(s["overshoot_pct"], 3),
+                  _f(s["predicted_overshoot_pct"], 3), s["run_id"]]
                  for s in summary["step"]]))
     red = summary["reductions_100hz"]
     keys = ("e_m_vs_pi", "e_rms_vs_pi", "hysteresis_vs_open_loop", "hysteresis_vs_pi",
@@ -222,7 +258,8 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
 
 def _runs_rows(summary: dict[str, Any]) -> list[list[str]]:
     return [[m["run_id"], m["experiment"], m["controller"], str(m["steps"]),
-             m["stop_reason"] + (" (truncated)" if m["truncated"] else "")]
+             m["stop_reason"] + (" (truncated)" if m["truncated"] else ""),
+             m.get("error", "")]
             for m in summary["runs"]]
 
 
@@ -244,7 +281,7 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     summary = summarise(reviewed)
-    figs = all_figures([rv.run for rv in reviewed])
+    figs = all_figures([rv.run for rv in reviewed if "error" not in rv.m])
     fig_paths = []
     for name, png in figs:
         fp = d / f"{name}.png"
@@ -252,7 +289,8 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
         fig_paths.append(fp)
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     tabs = tables(summary)
-    runs_header = ["run", "experiment", "controller", "steps", "stop"]
+    runs_header = ["run", "experiment", "controller", "steps", "stop", "metrics error"]
+    notes = [*notes, *STATIC_NOTES]
     md = [f"# {title}", "", f"Generated {stamp} from {len(reviewed)} run log(s), "
           "each read alone (MCAP).", ""]
     md += [f"- {n}" for n in notes] + ([""] if notes else [])

@@ -116,3 +116,20 @@ def test_cli_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[s
     bad.write_bytes(b"\x89MCAP0\r\n" + b"\x01" * 5)
     assert main(["compare", str(bad), str(bad)]) == 2
     assert "bad.mcap: no metadata record 'hil.run'" in capsys.readouterr().err
+
+
+def test_a_run_without_its_window_is_listed_not_fatal(logs: dict[str, Path],
+                                                      tmp_path: Path) -> None:
+    n = 400
+    write_run(logs["b"] / "early-stop.mcap", np.full(n, 20.0), np.full(n, 20.0),
+              experiment="triangle", controller="pi+dpf",
+              params={"kind": "triangle", "freq_hz": 100.0, "t_start_s": 1.0,
+                      "duration_s": 0.1})
+    out = tmp_path / "rep"
+    assert main(["report", str(logs["b"]), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    bad = [m for m in s["runs"] if m["run_id"] == "early-stop"]
+    assert len(bad) == 1 and "no whole period" in bad[0]["error"]
+    rows = {r["freq_hz"]: r for r in s["table_i"]}
+    assert rows[100.0]["pi+dpf"]["runs"] == 1  # the good run only
+    assert "no whole period" in (out / "report.md").read_text()
