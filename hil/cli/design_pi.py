@@ -41,8 +41,16 @@ def clean(obj: Any) -> Any:
     return obj
 
 
+def _default(rel: str) -> str:
+    """A default file: relative to the working directory, else to the source tree."""
+    if Path(rel).exists():
+        return rel
+    alt = Path(__file__).resolve().parents[2] / rel
+    return str(alt) if alt.exists() else rel
+
+
 def _timing(bench_path: str | None) -> tuple[BenchTiming, str]:
-    path = bench_path or DEFAULT_BENCH
+    path = bench_path or _default(DEFAULT_BENCH)
     return BenchTiming.from_bench(load_bench(path)), path
 
 
@@ -209,7 +217,7 @@ def cmd_joint(args: argparse.Namespace) -> int:
     from hil.roots import dpf_rightmost
 
     design = load_design(args.design)
-    loaded = load_plant(args.loaded)
+    loaded = load_plant(args.loaded or _default(DEFAULT_LOADED))
     timing, bench_path = _timing(args.bench)
     spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db)
     if args.quick:
@@ -298,7 +306,7 @@ def register(sub: Any) -> None:
 
     j = sub.add_parser("joint", help="tune g, tau, kp, ki together for the sampled loop")
     j.add_argument("--design", required=True, help="design file giving the nominal plant")
-    j.add_argument("--loaded", default=DEFAULT_LOADED, help="second plant to hold on")
+    j.add_argument("--loaded", help=f"second plant to hold on ({DEFAULT_LOADED})")
     j.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
     j.add_argument("--gm-db", type=float, default=6.0)
     j.add_argument("--pm-deg", type=float, default=60.0)
