@@ -1,8 +1,9 @@
 """Compare two runs, or two sets of runs: a Table-I-like table of A against B.
 
 A and B are each a file, a directory (its ``*.mcap``) or a glob. Runs are
-matched by what they measure: (experiment, kind, frequency, loaded stage);
-within a set, runs of the same key are averaged. Each row gives A's and B's
+matched by what they measure: (experiment, kind, frequency, loaded stage), and
+also by controller when either set holds more than one controller (two suite
+runs, say); within a set, runs of the same key are averaged. Each row gives A's and B's
 figures and B's change against A (for errors: the reduction, 1 - B/A).
 """
 
@@ -48,10 +49,13 @@ def expand(spec: str | Path) -> list[Path]:
     return files
 
 
-def _key(rv: Reviewed) -> tuple[str, str, float, bool]:
+Key = tuple[str, str, float, bool, str]
+
+
+def _key(rv: Reviewed, by_controller: bool) -> Key:
     f = rv.m["params"].get("freq_hz")
     return (rv.run.experiment, rv.run.kind, float(f) if isinstance(f, int | float) else 0.0,
-            is_loaded(rv.run))
+            is_loaded(rv.run), rv.run.controller if by_controller else "")
 
 
 def _figures(group: Sequence[Reviewed]) -> dict[str, float | None]:
@@ -66,12 +70,15 @@ def _figures(group: Sequence[Reviewed]) -> dict[str, float | None]:
 def compare(a: Sequence[Reviewed], b: Sequence[Reviewed]) -> list[dict[str, Any]]:
     """Rows {experiment, kind, freq_hz, loaded, runs_a, runs_b, figures: {label: {a, b,
     change_pct}}} for every key present in both sets."""
-    ga: dict[tuple[str, str, float, bool], list[Reviewed]] = defaultdict(list)
-    gb: dict[tuple[str, str, float, bool], list[Reviewed]] = defaultdict(list)
+    by_ctl = len({rv.run.controller for rv in a}) > 1 or len({rv.run.controller for rv in b}) > 1
+    ga: dict[Key, list[Reviewed]] = defaultdict(list)
+    gb: dict[Key, list[Reviewed]] = defaultdict(list)
     for rv in a:
-        ga[_key(rv)].append(rv)
+        if "error" not in rv.m:
+            ga[_key(rv, by_ctl)].append(rv)
     for rv in b:
-        gb[_key(rv)].append(rv)
+        if "error" not in rv.m:
+            gb[_key(rv, by_ctl)].append(rv)
     rows = []
     for key in sorted(set(ga) & set(gb)):
         fa, fb = _figures(ga[key]), _figures(gb[key])
@@ -107,11 +114,12 @@ def render(rows: Sequence[dict[str, Any]], name_a: str = "A", name_b: str = "B")
     def f(v: float | None) -> str:
         return "-" if v is None else f"{v:.4g}"
 
-    lines = [f"| experiment | f (Hz) | figure | {name_a} | {name_b} | change % |",
-             "|---|---|---|---|---|---|"]
+    lines = [f"| experiment | f (Hz) | controllers | figure | {name_a} | {name_b} | change % |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         exp = r["experiment"] + (" (loaded)" if r["loaded"] else "")
+        ctl = f"{'/'.join(r['controllers_a'])} vs {'/'.join(r['controllers_b'])}"
         for lab, v in r["figures"].items():
-            lines.append(f"| {exp} | {f(r['freq_hz'] or None)} | {lab} | {f(v['a'])} | "
+            lines.append(f"| {exp} | {f(r['freq_hz'] or None)} | {ctl} | {lab} | {f(v['a'])} | "
                          f"{f(v['b'])} | {f(v['change_pct'])} |")
     return "\n".join(lines)

@@ -94,7 +94,13 @@ def test_compare_gives_reductions(logs: dict[str, Path],
     assert fig["change_pct"] == pytest.approx(75.0)
     assert main(["compare", str(logs["a"] / "t100-pi.mcap"), str(logs["b"] / "t100-dpf.mcap")]) == 0
     text = capsys.readouterr().out
-    assert "| triangle | 100 | e_m % | 4 | 1 | 75 |" in text
+    assert "| triangle | 100 | pi vs pi+dpf | e_m % | 4 | 1 | 75 |" in text
+    # two sets that each hold both controllers are matched controller by controller
+    assert main(["compare", str(logs["a"].parent / "*" / "t100-*.mcap"),
+                 str(logs["a"].parent / "*" / "t100-*.mcap"), "--json"]) == 0
+    rows2 = json.loads(capsys.readouterr().out)["rows"]
+    assert sorted(r["controllers_a"][0] for r in rows2) == ["pi", "pi+dpf"]
+    assert all(r["figures"]["e_m %"]["change_pct"] == 0.0 for r in rows2)
 
 
 def test_metrics_cli(logs: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
