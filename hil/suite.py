@@ -84,12 +84,19 @@ def jobs(quick: bool = False) -> list[Job]:
     return out
 
 
-def _paper_design(kind: str, root: Path, bench: Bench) -> tuple[Design, str]:
+#: the repository's designs/ (plant files), beside the package
+REPO_DESIGNS = Path(__file__).resolve().parents[1] / "designs"
+
+
+def _paper_design(kind: str, design_dir: Path, bench: Bench) -> tuple[Design, str]:
     """The paper's design from the paper's gains, predicted by the design module."""
     from hil.predict_ct import predict_continuous
     from hil.predict_dt import BenchTiming, predict_discrete
 
-    plant = load_plant(root / "designs" / "stage-paper.yaml")
+    plant_file = design_dir / "stage-paper.yaml"
+    if not plant_file.exists():
+        plant_file = REPO_DESIGNS / "stage-paper.yaml"
+    plant = load_plant(plant_file)
     gains = paper_values.GAINS[kind]
     g, tau = gains.get("g", 0.0), gains.get("tau_s", 0.0)
     kp, ki = gains["kp"], gains["ki"]
@@ -101,7 +108,7 @@ def _paper_design(kind: str, root: Path, bench: Bench) -> tuple[Design, str]:
         "discrete": predict_discrete(plant, g, tau, kp, ki, BenchTiming.from_bench(bench)),
     }
     return (Design(plant=plant, sections=sections, source=f"<paper {kind} gains>"),
-            f"{kind}: the paper's gains on designs/stage-paper.yaml (design file missing)")
+            f"{kind}: the paper's gains on {plant_file} (design file missing)")
 
 
 def load_designs(design_dir: Path, bench: Bench) -> tuple[dict[str, Design], list[str]]:
@@ -114,7 +121,7 @@ def load_designs(design_dir: Path, bench: Bench) -> tuple[dict[str, Design], lis
             designs[kind] = load_design(p)
             notes.append(f"{kind}: {p}")
         else:
-            designs[kind], note = _paper_design(kind, design_dir.parent, bench)
+            designs[kind], note = _paper_design(kind, design_dir, bench)
             notes.append(note)
     return designs, notes
 

@@ -69,3 +69,20 @@ def test_figures_have_the_paper_shape(suite: tuple[Path, Path, list[Path]]) -> N
     names = {p.stem for p in report_dir.glob("*.png")}
     assert {"fig09_bandwidth", "fig10_step", "fig11_tracking", "fig12_errors",
             "fig13_hysteresis", "fig14_robustness"} <= names
+
+
+def test_missing_design_files_are_designed_from_the_paper(tmp_path: Path) -> None:
+    from hil.bench import load_bench
+    from hil.suite import load_designs
+
+    bench = load_bench(ROOT / "benches/emulated.yaml")
+    designs, notes = load_designs(tmp_path, bench)
+    assert all("design file missing" in n for n in notes)
+    d = designs["pi+dpf"]
+    assert (d.kp, d.ki, d.g, d.tau_s) == (0.3, 2800.0, 0.3292, 2.1721e-4)
+    assert designs["pi"].g == 0.0 and designs["pi"].ki == 1500.0
+    pred = d.sections["predictions"]
+    assert pred["continuous"]["bandwidth_hz"] == pytest.approx(721, rel=0.01)  # design.md
+    shipped = load_designs(ROOT / "designs", bench)[0]["pi+dpf"]
+    assert pred["discrete"]["bandwidth_hz"] == pytest.approx(
+        shipped.sections["predictions"]["discrete"]["bandwidth_hz"], rel=1e-6)
