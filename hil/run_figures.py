@@ -117,6 +117,7 @@ def fig_step(runs: Sequence[Run]) -> Png | None:
             r = run.col("r_um")
             ax.plot(t[sel], r[sel] - r[sel][0], color="k", lw=0.8, ls=":", label="reference")
             ref_drawn = True
+    ax.set_xlim(-1.0, 10.0)
     ax.set_xlabel("time from the step (ms)")
     ax.set_ylabel("position change (um)")
     ax.grid(True, alpha=0.3)
