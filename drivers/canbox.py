@@ -234,15 +234,24 @@ class CanBox(Box):
         bus = self._bus
         if bus is None:
             raise BoxError(f"{self.where}: not open")
-        bus.send(self._command(seq, code))
-        if self._canopen:
-            bus.send(self._sync_frame(seq))
-            self.sent += 2
-        else:
-            self.sent += 1
+        try:
+            bus.send(self._command(seq, code))
+            if self._canopen:
+                bus.send(self._sync_frame(seq))
+                self.sent += 2
+            else:
+                self.sent += 1
+        except can.CanError as exc:
+            raise LinkError(f"{self.where}: cannot send cycle {seq}: {exc}") from None
         return self._read(seq, timeout_s)
 
     def _read(self, seq: int, timeout_s: float) -> Sample | None:
+        try:
+            return self._receive(seq, timeout_s)
+        except can.CanError as exc:
+            raise LinkError(f"{self.where}: cannot receive (cycle {seq}): {exc}") from None
+
+    def _receive(self, seq: int, timeout_s: float) -> Sample | None:
         bus = self._bus
         if bus is None:
             raise BoxError(f"{self.where}: not open")

@@ -157,3 +157,13 @@ def test_cli_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[s
     rc, _, err = _hil(capsys, "emulator", "--bench", str(virt))
     assert rc == 3 and "expected a bus between processes" in err
     assert "Traceback" not in err
+
+
+def test_a_bus_that_fails_mid_run_is_a_link_error(tmp_path: Path) -> None:
+    path = bench_file(tmp_path, box={"can": {"channel": f"fail-{tmp_path.name}"}})
+    box = drivers.open_box(load_bench(path))
+    with box:
+        assert box.cycle(0, 1.0, 0.01) is not None
+        box._bus.shutdown()           # type: ignore[union-attr]  # the adapter is unplugged
+        with pytest.raises(LinkError, match=r"box node 1 on virtual:fail-.*: cannot send cycle 1"):
+            box.cycle(1, 1.0, 0.01)
