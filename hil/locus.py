@@ -259,8 +259,8 @@ def _ripple(mag: FArr, i_bw: NDArray[np.int_], has: NDArray[np.bool_]) -> FArr:
     return np.asarray(np.where(cols < limit, rise, 0.0).max(axis=1), dtype=float)
 
 
-def batch_closed_loop(model: FreqModel, kp: ArrayLike,
-                      ki: ArrayLike) -> tuple[FArr, FArr, FArr]:
+def batch_closed_loop(model: FreqModel, kp: ArrayLike, ki: ArrayLike,
+                      stride: int = 1) -> tuple[FArr, FArr, FArr]:
     """Bandwidth, peak and passband ripple for many gains at once.
 
     Parameters
@@ -268,6 +268,8 @@ def batch_closed_loop(model: FreqModel, kp: ArrayLike,
     model : FreqModel
     kp, ki : array_like
         Gains of the same shape (flattened).
+    stride : int
+        Use every ``stride``-th grid frequency (a screening pass).
 
     Returns
     -------
@@ -284,15 +286,18 @@ def batch_closed_loop(model: FreqModel, kp: ArrayLike,
     """
     kpa = np.ravel(np.asarray(kp, dtype=float))
     kia = np.ravel(np.asarray(ki, dtype=float))
-    p = model.outer(model.w_grid)
-    integ = model.integ(model.w_grid)
+    w = model.w_grid[::stride]
+    if w[-1] != model.w_grid[-1]:
+        w = np.append(w, model.w_grid[-1])
+    p = model.outer(w)
+    integ = model.integ(w)
     lg = (kpa[:, None] + kia[:, None] * integ[None, :]) * p[None, :]
     mag = np.abs(lg / (1.0 + lg))
     peak = 20 * np.log10(mag.max(axis=1))
     below = mag < _MINUS_3DB
     i = np.argmax(below, axis=1)
     has = below[np.arange(kpa.size), i]
-    lw = np.log(model.w_grid)
+    lw = np.log(w)
     i0 = np.maximum(i - 1, 0)
     m0 = mag[np.arange(kpa.size), i0]
     m1 = mag[np.arange(kpa.size), i]
@@ -568,7 +573,8 @@ def best_point(loops: list[tuple[FreqModel, Region]], peak_db_max: float = 1.0,
             bw = np.full(kp_c.size, np.inf)
             pk = np.full(kp_c.size, -np.inf)
             for mod, _ in loops:
-                b1, p1, r1 = batch_closed_loop(mod, kp_c, ki_c)
+                stride = max(1, mod.w_grid.size // 1500)
+                b1, p1, r1 = batch_closed_loop(mod, kp_c, ki_c, stride)
                 bw, pk = np.minimum(bw, b1), np.maximum(pk, np.maximum(p1, r1))
             evaluated += kp_c.size
             for j in np.argsort(-bw)[:200]:
