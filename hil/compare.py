@@ -98,9 +98,15 @@ def compare(a: Sequence[Reviewed], b: Sequence[Reviewed]) -> list[dict[str, Any]
     return rows
 
 
-def compare_paths(spec_a: str | Path, spec_b: str | Path) -> list[dict[str, Any]]:
-    """Read both sets and compare them (LogError when nothing matches)."""
+def compare_paths(spec_a: str | Path, spec_b: str | Path, controller_a: str | None = None,
+                  controller_b: str | None = None) -> list[dict[str, Any]]:
+    """Read both sets (optionally only the runs of one controller each) and compare them
+    (LogError when nothing matches)."""
     a, b = review(expand(spec_a)), review(expand(spec_b))
+    if controller_a:
+        a = [rv for rv in a if rv.run.controller == controller_a]
+    if controller_b:
+        b = [rv for rv in b if rv.run.controller == controller_b]
     rows = compare(a, b)
     if not rows:
         raise LogError(f"compare: no experiment of {spec_a} matches one of {spec_b} "

@@ -101,6 +101,13 @@ def test_compare_gives_reductions(logs: dict[str, Path],
     rows2 = json.loads(capsys.readouterr().out)["rows"]
     assert sorted(r["controllers_a"][0] for r in rows2) == ["pi", "pi+dpf"]
     assert all(r["figures"]["e_m %"]["change_pct"] == 0.0 for r in rows2)
+    # one directory against itself, one controller from each side
+    both = logs["a"].parent / "*" / "*.mcap"
+    assert main(["compare", str(both), str(both), "--a-controller", "pi", "--b-controller",
+                 "pi+dpf", "--json"]) == 0
+    rows3 = {r["freq_hz"]: r for r in json.loads(capsys.readouterr().out)["rows"]
+             if r["experiment"] == "triangle"}
+    assert rows3[100.0]["figures"]["e_m %"]["change_pct"] == pytest.approx(75.0)
 
 
 def test_metrics_cli(logs: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:

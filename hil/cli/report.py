@@ -19,7 +19,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    rows = compare_paths(args.a, args.b)
+    rows = compare_paths(args.a, args.b, args.a_controller, args.b_controller)
     if args.json:
         json.dump({"a": args.a, "b": args.b, "rows": rows}, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -45,5 +45,8 @@ def register_compare(sub: Any) -> None:
         "compare", help="Table-I-like comparison of two runs or two sets of runs")
     c.add_argument("a", metavar="A", help="run log, directory or glob")
     c.add_argument("b", metavar="B", help="run log, directory or glob")
+    for side in ("a", "b"):
+        c.add_argument(f"--{side}-controller", choices=("pi+dpf", "pi", "open-loop"),
+                       help=f"take only the runs of this controller from {side.upper()}")
     c.add_argument("--json", action="store_true", help="print the rows as JSON")
     c.set_defaults(func=_compare)
