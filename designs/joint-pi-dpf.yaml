@@ -1,6 +1,6 @@
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-14T16:31:02Z'
+created_utc: '2026-12-14T16:35:36Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -40,5 +40,5 @@ joint:
   active_constraints: [passband ripple 0.99 dB on stage-paper, GM 6.05 dB on stage-loaded, passband ripple
       0.97 dB on stage-loaded]
   evaluations: 98
-  seconds: 26.188658559999794
+  seconds: 15.050121005000165
   baseline_ratio: 1.7954338942690249
