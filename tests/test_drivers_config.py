@@ -164,6 +164,6 @@ def test_a_bus_that_fails_mid_run_is_a_link_error(tmp_path: Path) -> None:
     box = drivers.open_box(load_bench(path))
     with box:
         assert box.cycle(0, 1.0, 0.01) is not None
-        box._bus.shutdown()           # type: ignore[union-attr]  # the adapter is unplugged
+        box._bus.shutdown()           # type: ignore[attr-defined]  # the adapter is unplugged
         with pytest.raises(LinkError, match=r"box node 1 on virtual:fail-.*: cannot send cycle 1"):
             box.cycle(1, 1.0, 0.01)

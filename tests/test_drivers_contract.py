@@ -169,7 +169,7 @@ def test_can_fd_frames_with_bit_rate_switching(tmp_path: Path) -> None:
     pdo = [m for m in frames if m.arbitration_id in (0x201, 0x181)]
     assert len(pdo) == 2 * 100 + 1          # the cycles, and the safe output at close
     assert all(m.is_fd and m.bitrate_switch for m in pdo)
-    assert s.volts == pytest.approx(G0 * 2.0, abs=1e-3)
+    assert s is not None and s.volts == pytest.approx(G0 * 2.0, abs=1e-3)
 
 
 def _drain_bus(bus: can.BusABC) -> list[can.Message]:
