@@ -56,9 +56,11 @@ def _freq(run: Run) -> float:
 
 
 def fig_bandwidth(runs: Sequence[Run], name: str = "fig09_bandwidth",
-                  title: str = "Closed-loop r -> y from white noise (cf. Fig. 9)") -> Png | None:
-    """Magnitude of the H1 estimate of each noise run, the -3 dB line and bandwidths."""
-    noise = [r for r in runs if r.kind == "noise"]
+                  title: str = "Closed-loop r -> y from white noise (cf. Fig. 9)",
+                  loaded: bool = False) -> Png | None:
+    """Magnitude of the H1 estimate of each noise run, the -3 dB line and bandwidths
+    (runs on a loaded stage only with ``loaded``)."""
+    noise = [r for r in runs if r.kind == "noise" and (loaded or not is_loaded(r))]
     if not noise:
         return None
     fig = Figure(figsize=(7.5, 4.5))
@@ -90,7 +92,8 @@ def fig_robustness(runs: Sequence[Run]) -> Png | None:
         return None
     return fig_bandwidth([r for r in noise if r.controller in ("pi+dpf", "open-loop")],
                          "fig14_robustness",
-                         "Nominal (solid) and loaded (dashed) stage, r -> y (cf. Fig. 14)")
+                         "Nominal (solid) and loaded (dashed) stage, r -> y (cf. Fig. 14)",
+                         loaded=True)
 
 
 def fig_step(runs: Sequence[Run]) -> Png | None:
