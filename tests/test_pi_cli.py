@@ -144,3 +144,18 @@ def test_check_on_the_loaded_plant(capsys: pytest.CaptureFixture[str]) -> None:
     ref = predict_dt.predict_discrete(load_plant(ROOT / "designs/stage-loaded.yaml"), 0.3292,
                                       2.1721e-4, 0.3, 2800.0, predict_dt.BenchTiming(5e-5))
     assert out["discrete"]["bandwidth_hz"] == pytest.approx(ref["bandwidth_hz"], rel=1e-12)
+
+
+def test_joint_infeasible_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["design", "joint", "--design", str(ROOT / "designs/paper-pi-dpf.yaml"),
+               "--quick", "--peak-db", "-0.5"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "no (g, tau, kp, ki)" in err and "Traceback" not in err
+
+
+def test_pi_without_critical_frequency_is_a_clear_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    p = tmp_path / "first.yaml"
+    p.write_text("kind: hil-design\nplant: {num: [1.0], den: [1.0, 10.0]}\n")
+    assert main(["design", "pi", "--design", str(p)]) == 2
+    assert "no critical frequency" in capsys.readouterr().err
