@@ -23,8 +23,11 @@ for ``tau |eig(A + B)| < 1e-6`` the continuation of those roots is refined by Ne
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
 from hil import grkm
 from hil.dde import dpf_dde
@@ -36,6 +39,7 @@ __all__ = [
     "dpf_rightmost",
     "newton_refine",
     "rightmost_roots",
+    "single_threaded_blas",
 ]
 
 #: a start is a root of its own branch when Newton moves it by less than this (in s*tau)
@@ -46,6 +50,25 @@ NEWTON_RTOL = 1e-14
 MAX_M = 160
 #: a Newton run counts as converged when its last step is below this times max(|s|, 1)
 CONVERGED_RTOL = 1e-10
+
+
+def single_threaded_blas() -> Any:
+    """A context manager that holds BLAS/LAPACK to one thread.
+
+    The root finder solves many small eigenproblems; on a busy machine a
+    multi-threaded BLAS makes each of them wait for a descheduled helper thread
+    (measured here: a placement's median 0.5 s instead of 0.03 s). Wrap loops of
+    many evaluations in it (entering costs ~0.3 ms)::
+
+        with single_threaded_blas():
+            for g in gains:
+                dpf_rightmost(plant, g, tau)
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+    """
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _mats(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -1,0 +1,188 @@
+"""``hil design roots | dpf``: rightmost roots of the DPF loop and DPF pole placement."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+from typing import Any
+
+from hil.designfile import Design
+from hil.errors import DesignError
+from hil.placement import DEFAULT_G_MAX, DEFAULT_TOL, place_dpf
+from hil.plant import Plant, load_plant
+from hil.roots import dpf_rightmost
+
+#: the paper's DPF (section III.A), printed beside ours
+PAPER_DPF = {"tau_s": 2.1721e-4, "g": 0.3292}
+#: the paper's bench sample period, for the delay in samples
+PAPER_TS_S = 5e-5
+#: argparse takes a value starting with '-' for an option unless it looks like a number;
+#: this also counts "RE,IM" pairs such as "-3000,9769.9" as values
+_NUMERIC_ARG = re.compile(r"^-[\d.]|^-\.\d")
+
+
+def _complex_arg(text: str) -> complex:
+    parts = text.replace(" ", "").split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        re_, im_ = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected RE,IM (rad/s), for example -3000,9769.9; got {text!r}") from None
+    if not (math.isfinite(re_) and math.isfinite(im_)):
+        raise argparse.ArgumentTypeError(f"expected finite RE,IM, got {text!r}")
+    return complex(re_, im_)
+
+
+def _c(z: complex) -> dict[str, float]:
+    return {"re": float(z.real), "im": float(z.imag)}
+
+
+def _damping(s: complex) -> float:
+    return float(-s.real / abs(s)) if s != 0 else 1.0
+
+
+def register(sub: Any) -> None:
+    """Add ``hil design roots`` and ``hil design dpf``."""
+    r: argparse.ArgumentParser = sub.add_parser(
+        "roots", help="rightmost roots of 1 - g G(s)(1 - e^{-s tau}) = 0 (GRKM + Newton)")
+    r._negative_number_matcher = _NUMERIC_ARG
+    r.add_argument("--plant", required=True, help="plant file (or a design file)")
+    r.add_argument("--g", type=float, required=True, help="DPF gain")
+    r.add_argument("--tau-s", type=float, required=True, help="DPF delay, s")
+    r.add_argument("--count", type=int, default=2, help="number of roots (default 2)")
+    r.add_argument("--m", type=int, default=None, help="GRKM intervals (even)")
+    r.add_argument("--json", action="store_true", help="print JSON")
+    r.set_defaults(func=cmd_roots)
+
+    d: argparse.ArgumentParser = sub.add_parser(
+        "dpf", help="place the rightmost root of the DPF loop on a target: tau and g")
+    d._negative_number_matcher = _NUMERIC_ARG
+    d.add_argument("--plant", required=True, help="plant file (or a design file)")
+    d.add_argument("--target", type=_complex_arg, required=True, metavar="RE,IM",
+                   help="desired rightmost root, rad/s (e.g. -3000,9769.9)")
+    d.add_argument("--out", required=True, help="design file to write")
+    d.add_argument("--tau-max-s", type=float, default=None,
+                   help="search box: 0 < tau <= this (default 4 periods of IM)")
+    d.add_argument("--g-max", type=float, default=DEFAULT_G_MAX,
+                   help=f"search box: |g| <= this (default {DEFAULT_G_MAX:g})")
+    d.add_argument("--tol", type=float, default=DEFAULT_TOL,
+                   help=f"residual to reach, rad/s (default {DEFAULT_TOL:g})")
+    d.add_argument("--m", type=int, default=None, help="GRKM intervals for the confirmation")
+    d.add_argument("--json", action="store_true", help="print JSON")
+    d.set_defaults(func=cmd_dpf)
+
+
+def _check_common(args: argparse.Namespace) -> None:
+    if args.m is not None and (args.m < 2 or args.m % 2):
+        raise DesignError(f"--m: expected an even number of intervals >= 2, got {args.m}")
+
+
+def cmd_roots(args: argparse.Namespace) -> int:
+    """``hil design roots``."""
+    _check_common(args)
+    if args.count < 1:
+        raise DesignError(f"--count: expected >= 1, got {args.count}")
+    if not (math.isfinite(args.tau_s) and args.tau_s >= 0):
+        raise DesignError(f"--tau-s: expected a finite delay >= 0 s, got {args.tau_s}")
+    if not math.isfinite(args.g):
+        raise DesignError(f"--g: expected a finite gain, got {args.g}")
+    plant = load_plant(args.plant)
+    roots = dpf_rightmost(plant, args.g, args.tau_s, count=args.count, m=args.m)
+    if args.json:
+        print(json.dumps({"roots": [_c(complex(z)) for z in roots]}))
+        return 0
+    print(f"plant {plant.name} ({args.plant}), g = {args.g:g}, tau = {args.tau_s:g} s")
+    print(f"{'re (rad/s)':>14} {'im (rad/s)':>14} {'f (Hz)':>10} {'zeta':>8}")
+    for z in roots:
+        zc = complex(z)
+        print(f"{zc.real:14.4f} {zc.imag:+14.4f} {abs(zc.imag) / (2 * math.pi):10.2f} "
+              f"{_damping(zc):8.4f}")
+    return 0
+
+
+def cmd_dpf(args: argparse.Namespace) -> int:
+    """``hil design dpf``."""
+    _check_common(args)
+    plant = load_plant(args.plant)
+    target: complex = args.target
+    pl = place_dpf(plant, target, tau_max_s=args.tau_max_s, g_max=args.g_max, tol=args.tol,
+                   m=args.m)
+    dpf = pl.to_dict()
+    design = Design(plant=plant, sections={"target": _c(target), "dpf": dpf})
+    design.save(args.out)
+    if args.json:
+        print(json.dumps({
+            "tau_s": pl.tau_s, "g": pl.g, "root": _c(pl.root), "residual": pl.residual,
+            "rightmost_confirmed": pl.rightmost_confirmed, "seconds": pl.seconds,
+        }))
+        return 0
+    print(summary(plant, target, pl.tau_s, pl.g, pl.root, pl.residual,
+                  pl.rightmost_confirmed, pl.seconds, str(pl.method.get("name", "")), args.out))
+    return 0
+
+
+def summary(plant: Plant, target: complex, tau_s: float, g: float, root: complex,
+            residual: float, confirmed: bool, seconds: float, method: str,
+            out: str | None = None) -> str:
+    """A readable summary of a DPF design, with the paper's values beside ours.
+
+    Parameters
+    ----------
+    plant : Plant
+        The stage.
+    target : complex
+        Requested rightmost root, rad/s.
+    tau_s, g : float
+        The DPF found.
+    root : complex
+        The achieved rightmost root, rad/s.
+    residual : float
+        ``|root - target|``, rad/s.
+    confirmed : bool
+        Whether the target was confirmed as the rightmost root.
+    seconds : float
+        Wall time of the placement.
+    method : str
+        Method name.
+    out : str or None
+        Design file written.
+
+    Returns
+    -------
+    str
+    """
+    poles = plant.poles()
+    ol = complex(poles[0])
+    lines = [f"DPF design for plant '{plant.name}'"]
+    lines.append("  open-loop poles:    " + ", ".join(
+        f"{complex(p).real:.3f}{complex(p).imag:+.3f}j" for p in poles))
+    lines.append(f"  target root:        {target.real:.4f} {target.imag:+.4f}j rad/s")
+    lines.append(f"  delay tau:          {tau_s:.6e} s = {tau_s / PAPER_TS_S:.4f} samples "
+                 f"at {1 / PAPER_TS_S / 1e3:g} kHz")
+    lines.append(f"  gain g:             {g:.6f}")
+    lines.append(f"  achieved root:      {root.real:.6f} {root.imag:+.6f}j rad/s "
+                 f"(rightmost: {'confirmed' if confirmed else 'NOT confirmed'})")
+    lines.append(f"  residual:           {residual:.3e} rad/s")
+    lines.append(f"  damping ratio:      {_damping(ol):.4f} open loop -> "
+                 f"{_damping(root):.4f} with DPF "
+                 f"(open-loop |Im p|/2pi = {abs(ol.imag) / 2 / math.pi:.1f} Hz)")
+    d_tau = 100 * (tau_s / PAPER_DPF["tau_s"] - 1)
+    d_g = 100 * (g / PAPER_DPF["g"] - 1)
+    lines.append(f"  paper (PSO):        tau = {PAPER_DPF['tau_s']:.4e} s ({d_tau:+.3f} %), "
+                 f"g = {PAPER_DPF['g']:.4f} ({d_g:+.3f} %)")
+    paper_root = complex(dpf_rightmost(plant, PAPER_DPF["g"], PAPER_DPF["tau_s"])[0])
+    lines.append(f"  paper's gains give: {paper_root.real:.4f} {paper_root.imag:+.4f}j rad/s "
+                 f"({abs(paper_root - complex(target.real, abs(target.imag))):.3g} rad/s "
+                 "from the target)")
+    lines.append(f"  method:             {method}, {seconds * 1e3:.1f} ms")
+    if out:
+        lines.append(f"  design file:        {out}")
+    return "\n".join(lines)
+
+
+__all__ = ["cmd_dpf", "cmd_roots", "register", "summary"]
+
