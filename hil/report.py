@@ -162,7 +162,9 @@ def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
                                          "pi+dpf loaded", "open-loop loaded"))}
     bandwidth.sort(key=lambda b: (order.get(b["case"], 9), b["run_id"]))
     steps.sort(key=lambda b: (order.get(b["case"], 9), b["run_id"]))
+    timing = [{"run_id": rv.run.run_id, **rv.m["timing"]} for rv in reviewed if "timing" in rv.m]
     return {"table_i": table_i, "table_ii": table_ii, "bandwidth": bandwidth, "step": steps,
+            "timing": timing,
             "reductions_100hz": _reductions(table_i, table_ii),
             "runs": [rv.m for rv in reviewed]}
 
@@ -240,6 +242,17 @@ def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]
                   _f(s["predicted_settling_s"], 3, 1e3), _f(s["overshoot_pct"], 3),
                   _f(s["predicted_overshoot_pct"], 3), s["run_id"]]
                  for s in summary["step"]]))
+    if summary.get("timing"):
+        rows_t = []
+        for t in summary["timing"]:
+            lat, comp = t.get("lateness_us", {}), t.get("compute_us", {})
+            rows_t.append([t["run_id"], str(t["steps"]), _f(t.get("overruns")),
+                           _f(t.get("overrun_share_pct"), 3), _f(lat.get("p99"), 3),
+                           _f(lat.get("p99_9"), 3), _f(lat.get("max"), 3),
+                           _f(comp.get("p99"), 3)])
+        out.append(("Real-time timing (/timing)",
+                    ["run", "steps", "overruns", "share %", "lateness p99 us", "p99.9 us",
+                     "max us", "compute p99 us"], rows_t))
     red = summary["reductions_100hz"]
     keys = ("e_m_vs_pi", "e_rms_vs_pi", "hysteresis_vs_open_loop", "hysteresis_vs_pi",
             "hysteresis_vs_open_loop_lag_removed", "hysteresis_vs_pi_lag_removed")

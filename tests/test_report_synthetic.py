@@ -146,3 +146,16 @@ def test_a_run_without_its_window_is_listed_not_fatal(logs: dict[str, Path],
     rows = {r["freq_hz"]: r for r in s["table_i"]}
     assert rows[100.0]["pi+dpf"]["runs"] == 1  # the good run only
     assert "no whole period" in (out / "report.md").read_text()
+
+
+def test_timing_table_of_real_time_runs(tmp_path: Path) -> None:
+    n = 2000
+    tm = {"t_start_ns": np.arange(n) * 50_000, "compute_ns": np.full(n, 4000),
+          "lateness_ns": np.arange(n) % 100, "overruns": np.where(np.arange(n) > 1500, 2, 0)}
+    f = write_run(tmp_path / "rt.mcap", np.full(n, 20.0), np.full(n, 20.0), timing=tm,
+                  experiment="hold", params={"kind": "hold", "t_start_s": 0.0})
+    out = tmp_path / "rep"
+    assert main(["report", str(f), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["timing"][0]["overruns"] == 2 and s["timing"][0]["steps"] == n
+    assert "| rt | 2000 | 2 | 0.1 |" in (out / "report.md").read_text()
