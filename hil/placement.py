@@ -145,7 +145,7 @@ def place_dpf(
     tol: float = DEFAULT_TOL,
     m: int | None = None,
     grid_per_period: int = 32,
-    fallback: bool = True,
+    strategy: str = "auto",
     fallback_maxiter: int = 40,
     seed: int = 0,
 ) -> Placement:
@@ -167,10 +167,11 @@ def place_dpf(
         GRKM intervals for the confirmation (``None``: :data:`hil.grkm.DEFAULT_M`).
     grid_per_period : int
         Grid points per period of ``e^{-s* tau}`` when bracketing ``Im h(tau) = 0``.
-    fallback : bool
-        Run the global search on eq. (13) when no direct solution is confirmed.
+    strategy : {"auto", "direct", "global"}
+        ``auto``: the direct solve, then the global search on eq. (13) if no direct
+        solution is confirmed; ``direct``: no global search; ``global``: only it.
     fallback_maxiter : int
-        Generations of the differential evolution fallback.
+        Generations of the differential evolution (global search).
     seed : int
         Seed of the fallback's random population.
 
@@ -192,13 +193,15 @@ def place_dpf(
     (0.000217337, 0.32912, True)
     """
     t0 = time.perf_counter()
+    if strategy not in ("auto", "direct", "global"):
+        raise DesignError(f"strategy: expected 'auto', 'direct' or 'global', got {strategy!r}")
     with single_threaded_blas():
         return _place(plant, complex(target), tau_max_s, g_max, tol, m, grid_per_period,
-                      fallback, fallback_maxiter, seed, t0)
+                      strategy, fallback_maxiter, seed, t0)
 
 
 def _place(plant: Plant, target: complex, tau_max_s: float | None, g_max: float, tol: float,
-           m: int | None, grid_per_period: int, fallback: bool, fallback_maxiter: int,
+           m: int | None, grid_per_period: int, strategy: str, fallback_maxiter: int,
            seed: int, t0: float) -> Placement:
     if not (math.isfinite(target.real) and math.isfinite(target.imag)):
         raise DesignError(f"target: expected a finite complex root, got {target!r}")
@@ -226,7 +229,8 @@ def _place(plant: Plant, target: complex, tau_max_s: float | None, g_max: float,
     def h(tau: float) -> complex:
         return gs * (1.0 - np.exp(-upper * tau))
 
-    candidates = _direct_candidates(h, upper, tau_hi, g_max, grid_per_period)
+    candidates = ([] if strategy == "global"
+                  else _direct_candidates(h, upper, tau_hi, g_max, grid_per_period))
     method["starts"] = len(candidates)
     confirmed: list[tuple[float, float, complex, float]] = []
     for tau, g in candidates:
@@ -238,7 +242,7 @@ def _place(plant: Plant, target: complex, tau_max_s: float | None, g_max: float,
     if confirmed:
         tau, g, root, res = min(confirmed, key=lambda c: (c[0], abs(c[1])))
         return _result(tau, g, root, res, True, target, t0, method)
-    if not fallback:
+    if strategy == "direct":
         raise _unreachable(plant, target, candidates, tau_hi, g_max, m)
     return _global(plant, target, upper, tau_hi, g_max, tol, m, fallback_maxiter, seed, t0,
                    method, candidates)
@@ -313,12 +317,13 @@ def _global(plant: Plant, target: complex, upper: complex, tau_hi: float, g_max:
     bounds = [(1e-6, 1.0), (-g_max, g_max)]  # tau scaled to the box
     de = differential_evolution(f, bounds, seed=seed, maxiter=maxiter, popsize=10, tol=1e-12,
                                 polish=False)
-    pol = minimize(f, de.x, method="Nelder-Mead",
+    pol = minimize(f, de.x, method="Nelder-Mead", bounds=bounds,
                    options={"xatol": 1e-13, "fatol": tol**2 / 100, "maxiter": 400})
     x = pol.x if pol.fun < de.fun else de.x
     tau, g = float(np.clip(x[0], 1e-6, 1.0)) * tau_hi, float(x[1])
     root = _rightmost_near(plant, g, tau, upper, m)
     res = abs(root - upper)
+    method.pop("equation", None)
     method.update(name="differential-evolution+nelder-mead (eq. 13)",
                   fallback={"maxiter": maxiter, "popsize": 10, "seed": seed,
                             "evaluations": int(de.nfev + pol.nfev)})

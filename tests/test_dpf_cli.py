@@ -1,0 +1,87 @@
+"""``hil design roots`` and ``hil design dpf`` through the CLI entry point."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hil import __version__
+from hil.cli import main
+from hil.designfile import load_design
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANT = str(ROOT / "designs/stage-paper.yaml")
+
+
+def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    rc = main(args)
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+def test_roots_json(capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, _ = run(["design", "roots", "--plant", PLANT, "--g", "0.3292", "--tau-s",
+                      "2.1721e-4", "--count", "3", "--json"], capsys)
+    assert rc == 0
+    roots = json.loads(out)["roots"]
+    assert len(roots) == 3
+    assert roots[0]["re"] == pytest.approx(-2999.6596, abs=1e-4)
+    assert roots[0]["im"] == pytest.approx(9768.1779, abs=1e-4)
+    assert roots[1]["im"] == pytest.approx(-9768.1779, abs=1e-4)
+    assert roots[2]["re"] < roots[0]["re"]
+
+
+def test_roots_g_zero_is_open_loop(capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, _ = run(["design", "roots", "--plant", PLANT, "--g", "0", "--tau-s", "2e-4",
+                      "--count", "3", "--json"], capsys)
+    roots = json.loads(out)["roots"]
+    assert rc == 0 and roots[2] == pytest.approx({"re": -3548.229, "im": 0.0}, abs=1e-3)
+
+
+@pytest.mark.parametrize("form", [["--target", "-3000,9769.9"], ["--target=-3000,9769.9"]])
+def test_dpf_json_and_design_file(tmp_path: Path, form: list[str],
+                                  capsys: pytest.CaptureFixture[str]) -> None:
+    out_file = tmp_path / "d.yaml"
+    rc, out, err = run(["design", "dpf", "--plant", PLANT, *form, "--out", str(out_file),
+                        "--json"], capsys)
+    assert rc == 0, err
+    res = json.loads(out)
+    assert set(res) == {"tau_s", "g", "root", "residual", "rightmost_confirmed", "seconds"}
+    assert res["tau_s"] == pytest.approx(2.1734e-4, rel=2e-4)
+    assert res["g"] == pytest.approx(0.32912, rel=2e-5)
+    assert res["residual"] < 1e-3 and res["rightmost_confirmed"] is True
+    d = load_design(out_file)
+    assert d.tau_s == pytest.approx(res["tau_s"]) and d.g == pytest.approx(res["g"])
+    assert d.sections["target"] == {"re": -3000.0, "im": 9769.9}
+    dpf = d.sections["dpf"]
+    assert dpf["root"] == pytest.approx(res["root"])
+    assert dpf["rightmost_confirmed"] is True
+    assert {"name", "m", "tolerances", "starts"} <= set(dpf["method"])
+    raw = out_file.read_text()
+    assert f"version: {__version__}" in raw and "plant:" in raw
+
+
+def test_dpf_summary_for_people(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, _ = run(["design", "dpf", "--plant", PLANT, "--target", "-3000,9769.9", "--out",
+                      str(tmp_path / "d.yaml")], capsys)
+    assert rc == 0
+    for text in ("open-loop poles", "-1556.885+9768.712j", "4.3467 samples at 20 kHz",
+                 "damping ratio", "0.1574 open loop", "paper (PSO)", "2.1721e-04", "residual"):
+        assert text in out, text
+
+
+def test_dpf_unreachable_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc, _, err = run(["design", "dpf", "--plant", PLANT, "--target", "-30000,9769.9", "--out",
+                      str(tmp_path / "d.yaml"), "--g-max", "1"], capsys)
+    assert rc == 2
+    assert "closest rightmost root reached" in err and err.count("\n") == 1
+    assert not (tmp_path / "d.yaml").exists()
+
+
+def test_bad_target_text(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["design", "dpf", "--plant", PLANT, "--target", "-3000", "--out", "x.yaml"])
+    assert exc.value.code == 2
+    assert "expected RE,IM" in capsys.readouterr().err
