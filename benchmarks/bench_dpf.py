@@ -1,0 +1,157 @@
+"""Benchmark of the DPF design module (issue 2, item 6). Run:
+
+    .venv/bin/python benchmarks/bench_dpf.py [--quick]
+
+Prints, measured side by side in one run on this machine:
+
+1. one rightmost-root evaluation at the default m (target <= 1 ms);
+2. its relative error against the Chebyshev-collocation reference, raw GRKM
+   and after Newton refinement (target <= 1e-8);
+3. a full placement with no initial guess (target <= 0.2 s);
+4. a plain particle swarm on eq. (13), same box, same root evaluator, run until
+   it reaches the required residual (1e-3 rad/s), and the ratio (target >= 20x).
+
+All timings run with BLAS held to one thread (hil.roots.single_threaded_blas),
+ours and the swarm alike; figure 1 is also given with the default threading.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from hil import grkm, spectral  # noqa: E402
+from hil.dde import dpf_dde  # noqa: E402
+from hil.placement import DEFAULT_G_MAX, default_tau_max, eq13_objective, place_dpf  # noqa: E402
+from hil.plant import Plant, load_plant  # noqa: E402
+from hil.roots import dpf_rightmost, single_threaded_blas  # noqa: E402
+
+TAU, G = 2.1721e-4, 0.3292
+TARGET = -3000 + 9769.9j
+RESIDUAL = 1e-3  # rad/s, what issue 2 asks of a placement
+
+
+def timed(fn: Callable[[], object], n: int, repeat: int = 7) -> tuple[float, float]:
+    """(min, median) seconds per call over ``repeat`` batches of ``n`` calls."""
+    per = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(n):
+            fn()
+        per.append((time.perf_counter() - t) / n)
+    return min(per), statistics.median(per)
+
+
+def pso(plant: Plant, target: complex, tau_hi: float, g_max: float, goal: float, seed: int,
+        max_evals: int, swarm: int = 40) -> tuple[float, int, float, float]:
+    """Plain global-best PSO (Clerc constriction) on eq. (13); stops at ``goal`` residual.
+
+    Returns (residual, evaluations, seconds, tau).
+    """
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array([1e-6, -g_max]), np.array([1.0, g_max])   # tau scaled to the box
+    x = lo + rng.random((swarm, 2)) * (hi - lo)
+    v = (rng.random((swarm, 2)) - 0.5) * (hi - lo) * 0.2
+    t0 = time.perf_counter()
+
+    def f(p: np.ndarray) -> float:
+        return eq13_objective(plant, target, float(p[0]) * tau_hi, float(p[1]))
+
+    fx = np.array([f(p) for p in x])
+    evals = swarm
+    pbest, pf = x.copy(), fx.copy()
+    gi = int(np.argmin(pf))
+    w, c = 0.7298, 1.49618
+    while np.sqrt(pf[gi]) > goal and evals < max_evals:
+        r1, r2 = rng.random((swarm, 2)), rng.random((swarm, 2))
+        v = w * v + c * r1 * (pbest - x) + c * r2 * (pbest[gi] - x)
+        v = np.clip(v, -(hi - lo) * 0.5, (hi - lo) * 0.5)
+        x = np.clip(x + v, lo, hi)
+        fx = np.array([f(p) for p in x])
+        evals += swarm
+        better = fx < pf
+        pbest[better], pf[better] = x[better], fx[better]
+        gi = int(np.argmin(pf))
+    return float(np.sqrt(pf[gi])), evals, time.perf_counter() - t0, float(pbest[gi][0] * tau_hi)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and one swarm run")
+    args = ap.parse_args()
+    plant = load_plant(ROOT / "designs/stage-paper.yaml")
+    A, B = dpf_dde(plant, G)
+    m = grkm.DEFAULT_M
+    print(f"DPF design benchmark, paper's stage, g = {G}, tau = {TAU} s, default m = {m}")
+
+    # 1. one evaluation
+    dpf_rightmost(plant, G, TAU)
+    t_mt = timed(lambda: dpf_rightmost(plant, G, TAU), 200)
+    with single_threaded_blas():
+        t_st = timed(lambda: dpf_rightmost(plant, G, TAU), 200)
+        t_raw = timed(lambda: grkm.multipliers(A, B, TAU, m), 200)
+    print("\n1. one rightmost-root evaluation (GRKM + branch fix + Newton), per call")
+    print(f"   single-thread BLAS: min {t_st[0] * 1e3:.3f} ms, median {t_st[1] * 1e3:.3f} ms "
+          f"(target <= 1 ms: {'OK' if t_st[1] <= 1e-3 else 'MISSED'})")
+    print(f"   default threading:  min {t_mt[0] * 1e3:.3f} ms, median {t_mt[1] * 1e3:.3f} ms")
+    print(f"   of which GRKM multipliers alone: median {t_raw[1] * 1e3:.3f} ms")
+
+    # 2. accuracy against the reference
+    ref = complex(spectral.reference_roots(A, B, TAU, count=1, N=48)[0])
+    refined = complex(dpf_rightmost(plant, G, TAU)[0])
+    print(f"\n2. relative error against Chebyshev collocation (N = 48): reference {ref:.7f}")
+    for mm in (m, 2 * m, 4 * m):
+        lam = grkm.exponents(grkm.multipliers(A, B, TAU, mm)[:2], TAU)
+        raw = complex(lam[np.argmin(np.abs(lam - ref))])
+        print(f"   raw GRKM, m = {mm:3d}:     {abs(raw - ref) / abs(ref):.2e}")
+    e_ref = abs(refined - ref) / abs(ref)
+    print(f"   refined (default m):   {e_ref:.2e} (target <= 1e-8: "
+          f"{'OK' if e_ref <= 1e-8 else 'MISSED'})")
+
+    # 3. placement, no initial guess
+    place_dpf(plant, TARGET)
+    n_place = 5 if args.quick else 15
+    times, last = [], None
+    for _ in range(n_place):
+        last = place_dpf(plant, TARGET)
+        times.append(last.seconds)
+    assert last is not None
+    ours = statistics.median(times)
+    print(f"\n3. placement at {TARGET} (box tau <= {default_tau_max(TARGET):.3e} s, "
+          f"|g| <= {DEFAULT_G_MAX:g}), {n_place} runs")
+    print(f"   tau = {last.tau_s:.6e} s, g = {last.g:.6f}, residual {last.residual:.2e} rad/s, "
+          f"confirmed {last.rightmost_confirmed}")
+    print(f"   min {min(times) * 1e3:.1f} ms, median {ours * 1e3:.1f} ms "
+          f"(target <= 0.2 s: {'OK' if ours <= 0.2 else 'MISSED'})")
+
+    # 4. plain particle swarm, same box, same evaluator
+    seeds = [1] if args.quick else [1, 2, 3]
+    print(f"\n4. plain particle swarm on eq. (13), swarm 40, until residual <= {RESIDUAL:g} "
+          f"rad/s (seeds {seeds})")
+    rows = []
+    with single_threaded_blas():
+        for s in seeds:
+            res, ev, sec, tau = pso(plant, TARGET, default_tau_max(TARGET), DEFAULT_G_MAX,
+                                    RESIDUAL, s, max_evals=60000)
+            rows.append(sec)
+            print(f"   seed {s}: residual {res:.2e} rad/s after {ev} evaluations, {sec:.2f} s "
+                  f"(tau {tau:.6e} s){'' if res <= RESIDUAL else '  NOT REACHED'}")
+    pso_med = statistics.median(rows)
+    print("\n   summary                 ours (direct)     particle swarm   ratio")
+    print(f"   time to residual<=1e-3  {ours * 1e3:10.1f} ms     {pso_med * 1e3:10.1f} ms  "
+          f"{pso_med / ours:7.1f}x (target >= 20x: {'OK' if pso_med / ours >= 20 else 'MISSED'})")
+    print(f"   residual reached        {last.residual:10.2e}        <= {RESIDUAL:g}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
