@@ -75,7 +75,14 @@ class Placement:
     method: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``dpf`` section of a design file."""
+        """The ``dpf`` section of a design file.
+
+        Returns
+        -------
+        dict
+            ``tau_s``, ``g``, ``root: {re, im}``, ``residual``, ``rightmost_confirmed``,
+            ``method``.
+        """
         return {
             "tau_s": float(self.tau_s),
             "g": float(self.g),

@@ -46,7 +46,13 @@ def _damping(s: complex) -> float:
 
 
 def register(sub: Any) -> None:
-    """Add ``hil design roots`` and ``hil design dpf``."""
+    """Add ``hil design roots`` and ``hil design dpf``.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+        The ``hil design`` subparsers.
+    """
     r: argparse.ArgumentParser = sub.add_parser(
         "roots", help="rightmost roots of 1 - g G(s)(1 - e^{-s tau}) = 0 (GRKM + Newton)")
     r._negative_number_matcher = _NUMERIC_ARG
@@ -82,7 +88,18 @@ def _check_common(args: argparse.Namespace) -> None:
 
 
 def cmd_roots(args: argparse.Namespace) -> int:
-    """``hil design roots``."""
+    """``hil design roots``: print the rightmost roots of the DPF loop.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``plant``, ``g``, ``tau_s``, ``count``, ``m``, ``json``.
+
+    Returns
+    -------
+    int
+        Exit code 0; bad input raises a :class:`~hil.errors.HilError`.
+    """
     _check_common(args)
     if args.count < 1:
         raise DesignError(f"--count: expected >= 1, got {args.count}")
@@ -105,7 +122,19 @@ def cmd_roots(args: argparse.Namespace) -> int:
 
 
 def cmd_dpf(args: argparse.Namespace) -> int:
-    """``hil design dpf``."""
+    """``hil design dpf``: place the DPF, write the design file, print the result.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``plant``, ``target``, ``out``, ``tau_max_s``, ``g_max``, ``tol``, ``m``, ``json``.
+
+    Returns
+    -------
+    int
+        Exit code 0; an unreachable target or bad input raises a
+        :class:`~hil.errors.HilError` (exit 2).
+    """
     _check_common(args)
     plant = load_plant(args.plant)
     target: complex = args.target
