@@ -1,6 +1,6 @@
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-14T16:40:27Z'
+created_utc: '2026-12-14T16:43:04Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -16,8 +16,8 @@ target: {re: -3000.0, im: 9769.9}
 dpf:
   tau_s: 0.0002173367118416761
   g: 0.3291156881256813
-  root: {re: -3000.0000000000005, im: 9769.899999999998}
-  residual: 1.8749713606747085e-12
+  root: {re: -3000.000000000001, im: 9769.900000000001}
+  residual: 2.033691978340166e-12
   rightmost_confirmed: true
   method:
     name: direct
@@ -28,4 +28,4 @@ dpf:
       tau_s: [0.0, 0.0025724665788512007]
       g: [-5.0, 5.0]
     starts: 8
-    confirmed: 1
+    checked: 1

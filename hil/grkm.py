@@ -225,12 +225,12 @@ def reduced_floquet_matrix(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DE
     # even rows: y_{2i} = E2^i y_0 + sum_{l<i} E2^{i-1-l} (G-blocks of pair l); with
     # T[i-1, l] = E2^{i-1-l} (l <= i-1), a lower-triangular block Toeplitz matrix
     padded = np.concatenate([np.zeros((half - 1, n, n)), pw[:half]])
-    win = np.lib.stride_tricks.sliding_window_view(padded, half, axis=0)  # (half, n, n, half)
-    toep = win[..., ::-1]                                                  # T[i', a, b, l]
+    lag = np.subtract.outer(np.arange(half), np.arange(half)) + (half - 1)
+    toep = padded[lag]                                  # T[i', l, a, b], zero for l > i'
     even = np.zeros((half + 1, n, half + 1, 2, r))
-    even[1:, :, :half, 0, :] = np.einsum("iabl,bk->ialk", toep, gu[0])
-    even[1:, :, :half, 1, :] = np.einsum("iabl,bk->ialk", toep, gu[1])
-    even[1:, :, 1:, 0, :] += np.einsum("iabl,bk->ialk", toep, gu[2])
+    even[1:, :, :half, 0, :] = np.einsum("ilab,bk->ialk", toep, gu[0])
+    even[1:, :, :half, 1, :] = np.einsum("ilab,bk->ialk", toep, gu[1])
+    even[1:, :, 1:, 0, :] += np.einsum("ilab,bk->ialk", toep, gu[2])
     cols = (half + 1) * 2 * r
     even_w = np.concatenate([even.reshape(half + 1, n, cols), pw], axis=2)
     # odd rows: y_{2i+1} = E1 y_{2i} + (F-blocks of pair i)
@@ -244,10 +244,10 @@ def reduced_floquet_matrix(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DE
     W_full = np.empty((m + 1, n, cols + n))
     W_full[0::2] = even_w
     W_full[1::2] = odd
-    keep = np.r_[0:(m + 1) * r, cols:cols + n]        # drop the padding slot's columns
-    W = W_full[:, :, keep]
-    top = np.einsum("rn,lnk->lrk", vbt, W).reshape((m + 1) * r, k)
-    out: NDArray[np.float64] = np.vstack([top, W[m]])
+    W = np.concatenate([W_full[:, :, :(m + 1) * r], W_full[:, :, cols:]], axis=2)
+    out = np.empty((k, k))                      # drop the padding slot's columns above
+    out[:(m + 1) * r] = np.einsum("rn,lnk->lrk", vbt, W).reshape((m + 1) * r, k)
+    out[(m + 1) * r:] = W[m]
     return out
 
 

@@ -11,7 +11,8 @@ half-turn of ``e^{-s* tau}``: the "branches"), then ``g = 1 / h(tau)``. Every
 sign change of ``Im h`` on a grid over the search box is polished by Brent's
 method; a candidate is kept only when its ``g`` is in the box and GRKM
 (:func:`hil.roots.dpf_rightmost`, Newton-refined) confirms that the target *is*
-the rightmost root. Among the confirmed ones the shortest delay wins.
+the rightmost root. Candidates are checked by increasing delay and the first
+confirmed one (the shortest delay) wins.
 
 When no candidate is confirmed, a global search on eq. (13) (scipy's
 ``differential_evolution`` over the box, polished) is the fallback; if that does
@@ -233,22 +234,22 @@ def _place(plant: Plant, target: complex, tau_max_s: float | None, g_max: float,
         "box": {"tau_s": [0.0, tau_hi], "g": [-g_max, g_max]},
     }
 
-    def h(tau: float) -> complex:
+    def h(tau: Any) -> Any:
         return gs * (1.0 - np.exp(-upper * tau))
 
     candidates = ([] if strategy == "global"
                   else _direct_candidates(h, upper, tau_hi, g_max, grid_per_period))
     method["starts"] = len(candidates)
-    confirmed: list[tuple[float, float, complex, float]] = []
-    for tau, g in candidates:
+    # the shortest confirmed delay wins: check candidates in increasing tau
+    checked = 0
+    for tau, g in sorted(candidates):
+        checked += 1
         root = _rightmost_near(plant, g, tau, upper, m)
         res = abs(root - upper)
         if res <= tol:
-            confirmed.append((tau, g, root, res))
-    method["confirmed"] = len(confirmed)
-    if confirmed:
-        tau, g, root, res = min(confirmed, key=lambda c: (c[0], abs(c[1])))
-        return _result(tau, g, root, res, True, target, t0, method)
+            method["checked"] = checked
+            return _result(tau, g, root, res, True, target, t0, method)
+    method["checked"] = checked
     if strategy == "direct":
         raise _unreachable(plant, target, candidates, tau_hi, g_max, m)
     return _global(plant, target, upper, tau_hi, g_max, tol, m, fallback_maxiter, seed, t0,
@@ -262,7 +263,7 @@ def _direct_candidates(h: Any, s: complex, tau_hi: float, g_max: float,
     n = math.ceil(tau_hi * w / (2 * math.pi) * per_period) + per_period
     lo = 1e-6 / abs(s)             # tau -> 0 is the trivial root h = 0 (g infinite)
     taus = np.linspace(lo, tau_hi, n)
-    vals = (s_h := np.asarray([h(t) for t in taus]))
+    vals = s_h = np.asarray(h(taus), dtype=np.complex128)
     out: list[tuple[float, float]] = []
     if s.imag == 0:               # real target: h real for every tau, a 1-D family
         for t, v in zip(taus[:: max(1, n // 64)], vals[:: max(1, n // 64)], strict=True):

@@ -48,6 +48,9 @@ BRANCH_TOL = 0.5
 NEWTON_RTOL = 1e-14
 #: finest grid the automatic choice of m goes to
 MAX_M = 160
+#: ... or when a step is below this times max(|s|, 1) and far below the one before it
+#: (quadratic convergence: the error left is of the order of the step squared)
+NEWTON_QUAD_RTOL = 1e-9
 #: a Newton run counts as converged when its last step is below this times max(|s|, 1)
 CONVERGED_RTOL = 1e-10
 
@@ -209,6 +212,7 @@ def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
     s[~active] = 0.0
     lost = ~active
     last = np.full(s.shape, np.inf)
+    prev = np.full(s.shape, np.inf)
     for _ in range(max_iter):
         step = _newton_steps(a, b, tau_s, s)
         bad = ~np.isfinite(step)
@@ -223,7 +227,9 @@ def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
             far = active & (np.abs(s - start) > max_move)
             lost |= far
             active &= ~far
-        active &= size > NEWTON_RTOL * scale
+        quad = (size <= NEWTON_QUAD_RTOL * scale) & (size <= 1e-3 * prev)
+        active &= (size > NEWTON_RTOL * scale) & ~quad
+        prev = size
         if not active.any():
             break
     converged = ~lost & (last <= CONVERGED_RTOL * np.maximum(np.abs(s), 1.0))
