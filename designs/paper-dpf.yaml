@@ -1,6 +1,6 @@
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-14T16:43:04Z'
+created_utc: '2026-12-14T16:44:03Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position

@@ -31,9 +31,10 @@ import numpy as np
 from scipy.optimize import brentq, differential_evolution, minimize
 
 from hil import grkm
+from hil.dde import dpf_dde
 from hil.errors import DesignError
 from hil.plant import Plant
-from hil.roots import dpf_rightmost, single_threaded_blas
+from hil.roots import default_m, dpf_rightmost, single_threaded_blas
 
 __all__ = ["DEFAULT_G_MAX", "Placement", "default_tau_max", "eq13_objective", "place_dpf"]
 
@@ -248,7 +249,7 @@ def _place(plant: Plant, target: complex, tau_max_s: float | None, g_max: float,
         res = abs(root - upper)
         if res <= tol:
             method["checked"] = checked
-            return _result(tau, g, root, res, True, target, t0, method)
+            return _result(plant, tau, g, root, res, True, target, t0, method, m)
     method["checked"] = checked
     if strategy == "direct":
         raise _unreachable(plant, target, candidates, tau_hi, g_max, m)
@@ -290,8 +291,9 @@ def _direct_candidates(h: Any, s: complex, tau_hi: float, g_max: float,
     return out
 
 
-def _result(tau: float, g: float, root: complex, res: float, confirmed: bool,
-            target: complex, t0: float, method: dict[str, Any]) -> Placement:
+def _result(plant: Plant, tau: float, g: float, root: complex, res: float, confirmed: bool,
+             target: complex, t0: float, method: dict[str, Any], m: int | None) -> Placement:
+    method["m"] = int(m) if m is not None else default_m(*dpf_dde(plant, g), tau)
     if target.imag < 0:
         root = root.conjugate()
     return Placement(tau_s=float(tau), g=float(g), root=complex(root), residual=float(res),
@@ -336,7 +338,7 @@ def _global(plant: Plant, target: complex, upper: complex, tau_hi: float, g_max:
                   fallback={"maxiter": maxiter, "popsize": 10, "seed": seed,
                             "evaluations": int(de.nfev + pol.nfev)})
     if res <= tol and abs(g) <= g_max and 0 < tau <= tau_hi:
-        return _result(tau, g, root, res, True, target, t0, method)
+        return _result(plant, tau, g, root, res, True, target, t0, method, m)
     best = [(tau, g, root)]
     for t_c, g_c in candidates:
         best.append((t_c, g_c, _rightmost_near(plant, g_c, t_c, upper, m)))

@@ -36,6 +36,7 @@ from hil.plant import Plant
 __all__ = [
     "char_derivative",
     "char_function",
+    "default_m",
     "dpf_rightmost",
     "newton_refine",
     "rightmost_roots",
@@ -315,14 +316,41 @@ def rightmost_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
         return _with_conjugates([complex(x) for x in s[conv]], 1.0)[:count]
     if m is not None:
         return _grkm_roots(ab, bb, tau_s, int(m), count)[0]
-    # a bound on the modulus of roots with Re >= 0 (||A|| + ||B||, Frobenius)
-    rho = max(rho, float(np.linalg.norm(ab) + np.linalg.norm(bb)))
-    m_ = grkm.auto_m(tau_s, rho)
+    m_ = _auto_m(ab, bb, tau_s, rho)
     roots, ok = _grkm_roots(ab, bb, tau_s, m_, count)
     while not ok and 2 * m_ <= MAX_M:  # the dominant multiplier gave no root: finer grid
         m_ *= 2
         roots, ok = _grkm_roots(ab, bb, tau_s, m_, count)
     return roots
+
+
+def _auto_m(ab: NDArray[np.float64], bb: NDArray[np.float64], tau_s: float,
+            rho: float) -> int:
+    # a bound on the modulus of roots with Re >= 0 (||A|| + ||B||, Frobenius)
+    rho = max(rho, float(np.linalg.norm(ab) + np.linalg.norm(bb)))
+    return grkm.auto_m(tau_s, rho)
+
+
+def default_m(A: ArrayLike, B: ArrayLike, tau_s: float) -> int:
+    """The number of GRKM intervals :func:`rightmost_roots` uses when ``m is None``.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s (> 0).
+
+    Returns
+    -------
+    int
+        :data:`hil.grkm.DEFAULT_M`, raised for long delays so that
+        ``h (||A|| + ||B||) <= 0.5`` (before any doubling when the dominant
+        multiplier yields no root).
+    """
+    ab, bb = grkm.balance(*_mats(A, B))
+    ev = np.linalg.eigvals(ab + bb)
+    return _auto_m(ab, bb, float(tau_s), float(np.max(np.abs(ev))) if ev.size else 0.0)
 
 
 def _grkm_roots(ab: NDArray[np.float64], bb: NDArray[np.float64], tau_s: float, m: int,

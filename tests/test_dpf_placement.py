@@ -47,6 +47,7 @@ def test_paper_target(stage: Plant) -> None:
     assert abs(complex(char)) < 1e-10
     assert p.method["name"] == "direct"
     assert {"m", "tolerances", "starts", "box"} <= set(p.method)
+    assert p.method["m"] == 20 and p.method["starts"] >= 1
 
 
 def test_conjugate_target_gives_the_same_dpf(stage: Plant) -> None:
