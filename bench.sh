@@ -5,4 +5,4 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 bash "$root/scripts/ensure-venv.sh"
 cd "$root"
-exec "$root/.venv/bin/hil" design dpf --plant designs/stage-paper.yaml --target=-3000,9769.9 --out designs/paper-dpf.yaml "$@"
+exec "$root/.venv/bin/hil" suite "$@"
