@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
 from mcap.records import Attachment, Channel, Metadata, Schema
 
 from hil import loopschema
@@ -456,10 +457,10 @@ def read_run(path: str | Path) -> Run:
     rd = _Reader(p, data)
     try:
         rd.walk()
-    except (struct.error, UnicodeDecodeError, ValueError) as exc:
-        if isinstance(exc, LogError):
-            raise
-        raise rd.fail(f"malformed MCAP record ({exc})") from None
+    except LogError:
+        raise
+    except (struct.error, UnicodeDecodeError, ValueError, OverflowError, McapError) as exc:
+        raise rd.fail(f"malformed MCAP record ({type(exc).__name__}: {exc})") from None
     if "hil.run" not in rd.metadata:
         raise rd.fail("no metadata record 'hil.run' (run id, experiment, params, ts_s)")
     loop = rd.fixed_topic(loopschema.LOOP_TOPIC, required=True)
