@@ -38,14 +38,12 @@ class Design:
     @property
     def tau_s(self) -> float:
         """DPF delay, s (0 when there is no DPF)."""
-        dpf = self.sections.get("dpf") or {}
-        return float(dpf.get("tau_s", 0.0))
+        return self._dpf("tau_s")
 
     @property
     def g(self) -> float:
         """DPF gain (0 when there is no DPF)."""
-        dpf = self.sections.get("dpf") or {}
-        return float(dpf.get("g", 0.0))
+        return self._dpf("g")
 
     @property
     def kp(self) -> float:
@@ -56,6 +54,16 @@ class Design:
     def ki(self) -> float:
         """PI integral gain, 1/s; a :class:`ConfigError` when the design has no PI yet."""
         return self._pi("ki")
+
+    def _dpf(self, key: str) -> float:
+        dpf = self.sections.get("dpf") or {}
+        if key not in dpf:
+            return 0.0
+        v = dpf[key]
+        return yamlio.check_number(
+            v, lambda: ConfigError(f"{self.source}: key 'dpf.{key}': expected a finite number, "
+                                   f"got {v!r}")
+        )
 
     def _pi(self, key: str) -> float:
         pi = self.sections.get("pi")
@@ -83,8 +91,13 @@ class Design:
 
     def save(self, path: str | Path) -> None:
         """Write the design file."""
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(yamlio.dump(self.to_dict()), encoding="utf-8")
+        p = Path(path)
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_text(yamlio.dump(self.to_dict()), encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot write the design file: {exc.strerror or exc}") \
+                from None
         self.source = str(path)
 
 
