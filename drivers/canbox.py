@@ -85,11 +85,7 @@ class CanBox(Box):
         self._bus: can.BusABC | None = None
         self._fd = cfg.can.fd
         self._canopen = cfg.cycle == "canopen"
-        self._dac_half = 1 << (cfg.dac.bits - 1)
-        self._dac_shift = 16 - cfg.dac.bits
-        self._adc_half = 1 << (cfg.adc.bits - 1)
-        self._adc_shift = 16 - cfg.adc.bits
-        self._adc_lsb = (cfg.adc.max_v - cfg.adc.min_v) / ((1 << cfg.adc.bits) - 1)
+        self._fmt = codec.WireFormat.of_box(cfg)
         self._hb_timeout_ns = int(cfg.heartbeat_timeout_s * 1e9)
         self.sent = 0
         self.received = 0
@@ -210,9 +206,10 @@ class CanBox(Box):
 
     def _command(self, seq: int, code: int) -> can.Message:
         fd = self._fd
+        fmt = self._fmt
         return can.Message(
             arbitration_id=self.ids.command, is_extended_id=False, is_fd=fd, bitrate_switch=fd,
-            data=codec.COMMAND.pack((code - self._dac_half) << self._dac_shift, seq),
+            data=codec.COMMAND.pack((code - fmt.dac_offset) << fmt.dac_shift, seq),
             check=False,
         )
 
@@ -298,8 +295,9 @@ class CanBox(Box):
             wire, s, status = codec.SAMPLE.unpack(data)
             d = (seq - s) & 0xFFFF
             if d == 0:
-                code = (wire >> self._adc_shift) + self._adc_half
-                return Sample(seq, code, self.cfg.adc.min_v + code * self._adc_lsb, status,
+                fmt = self._fmt
+                code = (wire >> fmt.adc_shift) + fmt.adc_offset
+                return Sample(seq, code, fmt.adc_min_v + code * fmt.adc_lsb_v, status,
                               time.monotonic_ns())
             if d < 0x8000:
                 self.late += 1

@@ -29,8 +29,12 @@ import enum
 import struct
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hil.errors import BoxError
+
+if TYPE_CHECKING:
+    from drivers.config import BoxConfig
 
 #: the DBC file that defines the layout
 DBC_PATH = Path(__file__).with_name("box.dbc")
@@ -115,14 +119,57 @@ def cob_ids(node_id: int) -> CobIds:
                   HEARTBEAT_BASE + node_id)
 
 
+def code_offset(bits: int) -> int:
+    """Mid-scale code of a ``bits``-bit converter: the code sent as 0 on the wire."""
+    return 1 << (bits - 1)
+
+
+def wire_shift(bits: int) -> int:
+    """Left-justification of a ``bits``-bit code in the int16 wire value."""
+    return 16 - bits
+
+
 def code_to_wire(code: int, bits: int) -> int:
     """Unsigned converter code -> int16 wire value (offset binary, left-justified)."""
-    return (code - (1 << (bits - 1))) << (16 - bits)
+    return (code - code_offset(bits)) << wire_shift(bits)
 
 
 def wire_to_code(wire: int, bits: int) -> int:
     """int16 wire value -> unsigned converter code."""
-    return (wire >> (16 - bits)) + (1 << (bits - 1))
+    return (wire >> wire_shift(bits)) + code_offset(bits)
+
+
+@dataclass(frozen=True, slots=True)
+class WireFormat:
+    """One box's converter codes on the wire, with the constants the hot path needs.
+
+    Build it with :meth:`of_box`. The driver and the emulator node inline the
+    conversions with these fields (a method call per frame costs more than the
+    arithmetic), as :func:`code_to_wire` and :func:`wire_to_code` do:
+
+    * DAC code -> wire: ``(code - dac_offset) << dac_shift``
+    * wire -> DAC code: ``(wire >> dac_shift) + dac_offset``
+    * ADC code -> wire: ``(code - adc_offset) << adc_shift``
+    * wire -> ADC code: ``(wire >> adc_shift) + adc_offset``
+    * ADC code -> volts: ``adc_min_v + code * adc_lsb_v``
+    """
+
+    dac_offset: int
+    dac_shift: int
+    adc_offset: int
+    adc_shift: int
+    adc_min_v: float
+    adc_lsb_v: float
+
+    @classmethod
+    def of_box(cls, cfg: BoxConfig) -> WireFormat:
+        """The wire format of the box ``cfg`` describes (its ``dac`` and ``adc``)."""
+        dac, adc = cfg.dac, cfg.adc
+        return cls(
+            dac_offset=code_offset(dac.bits), dac_shift=wire_shift(dac.bits),
+            adc_offset=code_offset(adc.bits), adc_shift=wire_shift(adc.bits),
+            adc_min_v=adc.min_v, adc_lsb_v=(adc.max_v - adc.min_v) / ((1 << adc.bits) - 1),
+        )
 
 
 def sync_counter(seq: int) -> int:

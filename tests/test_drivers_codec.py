@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers import codec
+from drivers.config import box_config_from_mapping
 from hil.errors import BoxError
 
 DB: Any = cantools.database.load_file(str(codec.DBC_PATH))
@@ -103,6 +104,35 @@ def test_converter_codes_round_trip_through_int16(bits: int, data: st.DataObject
     assert codec.wire_to_code(wire, bits) == code
     # monotone, offset binary: mid-scale is 0 on the wire
     assert codec.code_to_wire(1 << (bits - 1), bits) == 0
+
+
+def _offset_binary_int16(code: int, bits: int) -> int:
+    """Independently: flip the code's MSB (offset binary -> two's complement), sign-extend
+    the ``bits``-bit pattern, then left-justify it in 16 bits."""
+    pattern = code ^ (1 << (bits - 1))
+    signed = pattern - (1 << bits) if pattern & (1 << (bits - 1)) else pattern
+    return signed * (1 << (16 - bits))
+
+
+@given(st.integers(1, 16), st.integers(1, 16), st.data())
+def test_wire_format_of_a_box_matches_offset_binary(dac_bits: int, adc_bits: int,
+                                                    data: st.DataObject) -> None:
+    cfg = box_config_from_mapping({"can": {"interface": "virtual", "channel": "x"},
+                                   "dac": {"bits": dac_bits},
+                                   "adc": {"min_v": -2.5, "max_v": 7.5, "bits": adc_bits}},
+                                  "bench.yaml")
+    w = codec.WireFormat.of_box(cfg)
+    dac = data.draw(st.integers(0, (1 << dac_bits) - 1))
+    adc = data.draw(st.integers(0, (1 << adc_bits) - 1))
+    # the inline forms the driver and the emulator node use
+    dac_wire = (dac - w.dac_offset) << w.dac_shift
+    adc_wire = (adc - w.adc_offset) << w.adc_shift
+    assert dac_wire == _offset_binary_int16(dac, dac_bits) == codec.code_to_wire(dac, dac_bits)
+    assert adc_wire == _offset_binary_int16(adc, adc_bits) == codec.code_to_wire(adc, adc_bits)
+    assert (dac_wire >> w.dac_shift) + w.dac_offset == dac
+    assert (adc_wire >> w.adc_shift) + w.adc_offset == adc
+    assert w.adc_min_v + 0 * w.adc_lsb_v == -2.5
+    assert w.adc_min_v + ((1 << adc_bits) - 1) * w.adc_lsb_v == pytest.approx(7.5, abs=1e-12)
 
 
 def test_sync_counter_runs_1_to_240() -> None:

@@ -110,10 +110,7 @@ class EmulatorNode:
         self._bus: can.BusABC | None = None
         self._fd = cfg.can.fd
         self._canopen = cfg.cycle == "canopen"
-        self._dac_half = 1 << (cfg.dac.bits - 1)
-        self._dac_shift = 16 - cfg.dac.bits
-        self._adc_half = 1 << (cfg.adc.bits - 1)
-        self._adc_shift = 16 - cfg.adc.bits
+        self._fmt = codec.WireFormat.of_box(cfg)
         self._hb_period_ns = int(cfg.heartbeat_period_s * 1e9)
         wire = budget(cfg, 1.0).cycle_s   # Ts does not change the wire time
         self.wire_time_ns = round(wire * 1e9)
@@ -225,7 +222,8 @@ class EmulatorNode:
                 self.bad += 1
                 return
             wire, self._seq = codec.COMMAND.unpack(data)
-            self._code = (wire >> self._dac_shift) + self._dac_half
+            fmt = self._fmt
+            self._code = (wire >> fmt.dac_shift) + fmt.dac_offset
             self._fresh = True
             self._t_cmd_ns = now_ns
             if not self._canopen:
@@ -282,9 +280,10 @@ class EmulatorNode:
             status |= codec.Status.STALE_COMMAND
         self._fresh = False
         fd = self._fd
+        fmt = self._fmt
         msg = can.Message(
             arbitration_id=self.ids.sample, is_extended_id=False, is_fd=fd, bitrate_switch=fd,
-            data=codec.SAMPLE.pack((adc - self._adc_half) << self._adc_shift, self._seq, status),
+            data=codec.SAMPLE.pack((adc - fmt.adc_offset) << fmt.adc_shift, self._seq, status),
             check=False,
         )
         held, self._held = self._held, None
