@@ -178,10 +178,14 @@ class Recorder:
 
     def open(self) -> None:
         """Create the file, write header, schemas and channels, start the writer."""
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.path.exists():
             raise LogError(f"{self.path}: log file exists; refusing to overwrite it")
-        self._f = open(self.path, "wb", buffering=0)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._f = open(self.path, "xb", buffering=0)
+        except OSError as exc:
+            raise LogError(f"{self.path}: cannot create the log file: {exc.strerror or exc}") \
+                from None
         b = RecordBuilder()
         Header(profile="ros2", library=f"piezo-hil/{__version__}").write(b)
         self._schemas = [

@@ -292,7 +292,11 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
     if not reviewed:
         raise LogError("report: no runs given")
     d = Path(out)
-    d.mkdir(parents=True, exist_ok=True)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogError(f"{d}: cannot create the report directory: {exc.strerror or exc}") \
+            from None
     summary = summarise(reviewed)
     figs = all_figures([rv.run for rv in reviewed if "error" not in rv.m])
     fig_paths = []
