@@ -117,6 +117,22 @@ def test_heartbeat_keeps_coming_without_the_knob(tmp_path: Path) -> None:
         assert box.health().alive
 
 
+def test_knobs_of_disabled_faults_do_nothing(tmp_path: Path) -> None:
+    path = bench_file(tmp_path, emulator={"ideal": True, "faults": {
+        "enabled": False, "drop_rate": 0.5, "duplicate_rate": 0.5, "corrupt_rate": 0.5,
+        "heartbeat_stop_at_cycle": 5}},
+        box={"can": {"channel": f"faults-{tmp_path.name}"}, "heartbeat_timeout_s": 0.2,
+             "heartbeat_period_s": 0.02})
+    with drivers.open_box(load_bench(path)) as box:
+        t_end = time.monotonic() + 0.5
+        k = 0
+        while time.monotonic() < t_end:
+            assert box.cycle(k, 1.0, 0.01) is not None
+            k += 1
+        h = box.health()
+    assert h.alive and (h.late, h.lost, h.bad) == (0, 0, 0)
+
+
 def test_frozen_sensor_is_flagged_and_constant(tmp_path: Path) -> None:
     with _box(tmp_path, {"freeze_sensor_at_cycle": 100}) as box:
         samples = [box.cycle(k, 2.0 + 3.0 * np.sin(k / 20), 0.01) for k in range(300)]

@@ -129,14 +129,17 @@ class FaultConfig:
     seed: int = 0
 
     @property
+    def frame_faults(self) -> bool:
+        """Whether the node can drop, corrupt, delay, reorder or duplicate a SAMPLE frame."""
+        return self.enabled and any(
+            r > 0.0 for r in (self.drop_rate, self.duplicate_rate, self.delay_rate,
+                              self.reorder_rate, self.corrupt_rate))
+
+    @property
     def active(self) -> bool:
         """Whether any fault can happen."""
-        return self.enabled and (
-            any(r > 0.0 for r in (self.drop_rate, self.duplicate_rate, self.delay_rate,
-                                  self.reorder_rate, self.corrupt_rate))
-            or self.heartbeat_stop_at_cycle is not None
-            or self.freeze_sensor_at_cycle is not None
-        )
+        return self.frame_faults or (self.enabled and (
+            self.heartbeat_stop_at_cycle is not None or self.freeze_sensor_at_cycle is not None))
 
 
 @dataclass(frozen=True)

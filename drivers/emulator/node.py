@@ -33,7 +33,6 @@ import random
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -41,6 +40,7 @@ import can
 
 from drivers import codec
 from drivers.config import BoxConfig
+from drivers.emulator.config import FaultConfig
 from drivers.linkbudget import budget
 from drivers.vbus import FastVirtualBus
 from hil.bench import Bench
@@ -66,26 +66,6 @@ class StageLike(Protocol):
         ...
 
 
-@dataclass(frozen=True)
-class NodeFaults:
-    """The frame fault knobs the node applies (from ``EmulatorConfig.faults``)."""
-
-    drop_rate: float = 0.0
-    duplicate_rate: float = 0.0
-    delay_rate: float = 0.0
-    delay_cycles: int = 1
-    reorder_rate: float = 0.0
-    corrupt_rate: float = 0.0
-    heartbeat_stop_at_cycle: int | None = None
-    seed: int = 0
-
-    @property
-    def frame_faults(self) -> bool:
-        """Whether any per-frame fault can happen."""
-        return any(r > 0.0 for r in (self.drop_rate, self.duplicate_rate, self.delay_rate,
-                                     self.reorder_rate, self.corrupt_rate))
-
-
 class EmulatorNode:
     """A box on the CAN bus: protocol, heartbeat and fault knobs around a stage.
 
@@ -95,17 +75,19 @@ class EmulatorNode:
         The bench's ``box:`` section (node id, cycle, bus, converters, link).
     stage : StageLike
         The physics, stepped once per SYNC.
-    faults : NodeFaults
-        Frame fault knobs.
+    faults : FaultConfig, optional
+        The emulator's ``faults:`` knobs (``EmulatorConfig.faults``); the node applies the
+        frame faults and the heartbeat stop, and none of them unless ``enabled``. None: no
+        faults.
     initial_code : int
         DAC code held until the first command arrives.
     """
 
-    def __init__(self, cfg: BoxConfig, stage: StageLike, faults: NodeFaults | None = None,
+    def __init__(self, cfg: BoxConfig, stage: StageLike, faults: FaultConfig | None = None,
                  initial_code: int = 0) -> None:
         self.cfg = cfg
         self.stage = stage
-        self.faults = faults or NodeFaults()
+        self.faults = faults if faults is not None else FaultConfig()
         self.ids = codec.cob_ids(cfg.node_id)
         self._bus: can.BusABC | None = None
         self._fd = cfg.can.fd
@@ -117,6 +99,7 @@ class EmulatorNode:
         self._initial_code = initial_code
         self._rng = random.Random(self.faults.seed)
         self._frame_faults = self.faults.frame_faults
+        self._hb_stop_at = self.faults.heartbeat_stop_at_cycle if self.faults.enabled else None
         self._reset_protocol()
 
     def _reset_protocol(self) -> None:
@@ -262,8 +245,8 @@ class EmulatorNode:
     def _on_sync(self) -> None:
         cycle = self.cycles
         self.cycles = cycle + 1
-        f = self.faults
-        if f.heartbeat_stop_at_cycle is not None and cycle >= f.heartbeat_stop_at_cycle:
+        hb_stop_at = self._hb_stop_at
+        if hb_stop_at is not None and cycle >= hb_stop_at:
             self._hb_stopped = True
         if self._delayed:
             ready = [m for c, m in self._delayed if c <= cycle]
@@ -340,14 +323,7 @@ def node_for_bench(bench: Bench, cfg: BoxConfig) -> EmulatorNode:
         raise LinkError(f"{bench.source}: this bench names no emulator")
     ecfg = emulator_config(bench.emulator, bench.source, Path(bench.source).parent)
     stage = StageModel(ecfg, bench.ts_s)
-    fc = ecfg.faults
-    faults = NodeFaults(
-        drop_rate=fc.drop_rate, duplicate_rate=fc.duplicate_rate, delay_rate=fc.delay_rate,
-        delay_cycles=fc.delay_cycles, reorder_rate=fc.reorder_rate,
-        corrupt_rate=fc.corrupt_rate, heartbeat_stop_at_cycle=fc.heartbeat_stop_at_cycle,
-        seed=fc.seed,
-    ) if fc.enabled else NodeFaults()
     full = (1 << cfg.dac.bits) - 1
     span = cfg.dac.max_v - cfg.dac.min_v
     initial = int(min(max(round((bench.limits.safe_v - cfg.dac.min_v) / span * full), 0), full))
-    return EmulatorNode(cfg, stage, faults, initial_code=initial)
+    return EmulatorNode(cfg, stage, ecfg.faults, initial_code=initial)
