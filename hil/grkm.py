@@ -39,11 +39,14 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from hil.errors import DesignError
+
 __all__ = [
     "DEFAULT_M",
     "MAX_H_RHO",
     "auto_m",
     "balance",
+    "check_matrices",
     "exponents",
     "floquet_matrix",
     "multipliers",
@@ -58,16 +61,23 @@ DEFAULT_M = 20
 MAX_H_RHO = 0.5
 
 
-def _check(A: ArrayLike, B: ArrayLike, tau_s: float, m: int) -> tuple[
-    NDArray[np.float64], NDArray[np.float64]
-]:
+def check_matrices(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``A``, ``B`` as float arrays; a :class:`~hil.errors.DesignError` (a ValueError) unless
+    they are two finite square matrices of one size."""
     a = np.atleast_2d(np.asarray(A, dtype=float))
     b = np.atleast_2d(np.asarray(B, dtype=float))
     if a.ndim != 2 or a.shape[0] != a.shape[1] or b.shape != a.shape:
-        raise ValueError(f"A and B: expected two square matrices of one size, got "
-                         f"{a.shape} and {b.shape}")
+        raise DesignError(f"A and B: expected two square matrices of one size, got "
+                          f"{a.shape} and {b.shape}")
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        raise ValueError("A and B: expected finite entries")
+        raise DesignError("A and B: expected finite entries")
+    return a, b
+
+
+def _check(A: ArrayLike, B: ArrayLike, tau_s: float, m: int) -> tuple[
+    NDArray[np.float64], NDArray[np.float64]
+]:
+    a, b = check_matrices(A, B)
     if not (np.isfinite(tau_s) and tau_s > 0):
         raise ValueError(f"tau_s: expected a finite delay > 0, got {tau_s!r}")
     if m < 2 or m % 2:

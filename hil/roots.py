@@ -75,17 +75,6 @@ def single_threaded_blas() -> Any:
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def _mats(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    a = np.atleast_2d(np.asarray(A, dtype=float))
-    b = np.atleast_2d(np.asarray(B, dtype=float))
-    if a.shape[0] != a.shape[1] or b.shape != a.shape:
-        raise ValueError(f"A and B: expected two square matrices of one size, got "
-                         f"{a.shape} and {b.shape}")
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        raise ValueError("A and B: expected finite entries")
-    return a, b
-
-
 def char_function(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> NDArray[
     np.complex128
 ]:
@@ -104,7 +93,7 @@ def char_function(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> NDA
     -------
     ndarray of complex, shape of ``s``
     """
-    a, b = _mats(A, B)
+    a, b = grkm.check_matrices(A, B)
     s_a = np.asarray(s, dtype=np.complex128)
     flat = s_a.reshape(-1)
     n = a.shape[0]
@@ -137,7 +126,7 @@ def char_derivative(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> N
     ``f'(s) = tr(adj(M(s)) M'(s))`` with ``M' = I + tau B e^{-s tau}``; the adjugate
     is taken from the cofactors, so the formula holds at a root too.
     """
-    a, b = _mats(A, B)
+    a, b = grkm.check_matrices(A, B)
     s_a = np.asarray(s, dtype=np.complex128)
     flat = s_a.reshape(-1)
     n = a.shape[0]
@@ -204,7 +193,7 @@ def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
     converged : ndarray of bool
         Whether each run converged (last step below ``CONVERGED_RTOL * max(|s|, 1)``).
     """
-    a, b = _mats(A, B)
+    a, b = grkm.check_matrices(A, B)
     if not balanced:
         a, b = grkm.balance(a, b)
     start = np.atleast_1d(np.asarray(s0, dtype=np.complex128))
@@ -301,7 +290,7 @@ def rightmost_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
     >>> complex(r[0])
     (-1+0j)
     """
-    a, b = _mats(A, B)
+    a, b = grkm.check_matrices(A, B)
     if count < 1:
         raise ValueError(f"count: expected >= 1, got {count!r}")
     if not (np.isfinite(tau_s) and tau_s >= 0):
@@ -348,7 +337,7 @@ def default_m(A: ArrayLike, B: ArrayLike, tau_s: float) -> int:
         ``h (||A|| + ||B||) <= 0.5`` (before any doubling when the dominant
         multiplier yields no root).
     """
-    ab, bb = grkm.balance(*_mats(A, B))
+    ab, bb = grkm.balance(*grkm.check_matrices(A, B))
     ev = np.linalg.eigvals(ab + bb)
     return _auto_m(ab, bb, float(tau_s), float(np.max(np.abs(ev))) if ev.size else 0.0)
 
