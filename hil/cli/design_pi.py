@@ -106,6 +106,8 @@ def cmd_pi(args: argparse.Namespace) -> int:
     design = load_design(args.design)
     if (args.kp is None) != (args.ki is None):
         raise ConfigError("--kp and --ki: expected both (a point to check) or neither (auto)")
+    if args.kp is not None and not (math.isfinite(args.kp) and math.isfinite(args.ki)):
+        raise ConfigError(f"--kp and --ki: expected finite gains, got {args.kp:g}, {args.ki:g}")
     timing, bench_path = _timing(args.bench)
     p, g, tau = design.plant, design.g, design.tau_s
     model = _model(args.model, p, g, tau, timing)
@@ -184,6 +186,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """``hil design sweep``."""
     from hil.variants import resonance_sweep
 
+    if not (args.step > 0 and 0 < args.lo <= args.hi):
+        raise ConfigError(f"--lo, --hi, --step: expected 0 < lo <= hi and step > 0, got "
+                          f"{args.lo:g}, {args.hi:g}, {args.step:g}")
     design = load_design(args.design)
     timing, _ = _timing(args.bench)
     res = resonance_sweep(design.plant, design.g, design.tau_s, design.kp, design.ki, timing,
