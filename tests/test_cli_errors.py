@@ -1,0 +1,170 @@
+"""Every ``hil`` subcommand on bad input: one line naming the file/key, a non-zero exit code,
+no traceback (hil.cli.main in-process, plus the console entry point in a subprocess)."""
+
+from __future__ import annotations
+
+import re
+import struct
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from logfixtures import triangle, write_run
+
+from hil.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH = str(REPO / "benches" / "emulated.yaml")
+PLANT = str(REPO / "designs" / "stage-paper.yaml")
+DESIGN = REPO / "designs" / "paper-pi-dpf.yaml"
+MAGIC = b"\x89MCAP0\r\n"
+
+
+@pytest.fixture()
+def files(tmp_path: Path) -> dict[str, str]:
+    """Bad inputs of every kind, by name."""
+    out: dict[str, str] = {"missing": str(tmp_path / "nofile.yaml"),
+                           "missing_dir": str(tmp_path / "no-such-dir")}
+
+    def put(name: str, text: str | bytes) -> None:
+        p = tmp_path / name
+        if isinstance(text, bytes):
+            p.write_bytes(text)
+        else:
+            p.write_text(text, encoding="utf-8")
+        out[name] = str(p)
+
+    put("badyaml.yaml", "a: [1,\n")
+    put("wrongkey.yaml", "foo: 1\n")
+    put("bench-wrongkey.yaml", "ts_s: 5.0e-5\nbox: {backend: can}\nfoo: 1\n")
+    src = DESIGN.read_text(encoding="utf-8")
+    bad_tau, n = re.subn(r"(?m)^(\s+)tau_s: .*$", r"\1tau_s: abc", src, count=1)
+    assert n == 1
+    put("design-badtau.yaml", bad_tau)
+    put("design.yaml", src)
+    put("garbage.mcap", b"this is not an MCAP file")
+    # an attachment record whose body stops before its CRC: the mcap parser hits its end
+    body = struct.pack("<QQIIQ", 0, 0, 0, 0, 0)
+    put("damaged.mcap", MAGIC + struct.pack("<BQ", 0x09, len(body)) + body)
+    put("plain.txt", "a file, not a directory\n")
+    tri = triangle(400, 40, 10.0)
+    good = write_run(tmp_path / "good.mcap", tri, tri, params={
+        "kind": "triangle", "freq_hz": 500.0, "duration_s": 0.02, "t_start_s": 0.0})
+    out["good.mcap"] = str(good)
+    return out
+
+
+F = dict[str, str]
+#: (subcommand, argv from the bad files, exit code, pattern the one-line message must match)
+CASES: list[tuple[str, Callable[[F], list[str]], int, str]] = [
+    ("design roots", lambda f: ["design", "roots", "--plant", f["missing"], "--g", "0.3",
+                                "--tau-s", "2e-4"], 2, r"nofile\.yaml: cannot read"),
+    ("design roots", lambda f: ["design", "roots", "--plant", f["badyaml.yaml"], "--g", "0.3",
+                                "--tau-s", "2e-4"], 2, r"badyaml\.yaml: not valid YAML: line 2"),
+    ("design roots", lambda f: ["design", "roots", "--plant", PLANT, "--g", "1e300",
+                                "--tau-s", "1e-4"], 2, r"expected finite entries"),
+    ("design dpf", lambda f: ["design", "dpf", "--plant", f["wrongkey.yaml"], "--target",
+                              "-3000,9769.9", "--out", f["missing"]], 2,
+     r"wrongkey\.yaml: unknown key 'foo'"),
+    ("design dpf", lambda f: ["design", "dpf", "--plant", PLANT, "--target", "-3000,9769.9",
+                              "--out", f["plain.txt"] + "/d.yaml"], 2,
+     r"plain\.txt/d\.yaml: cannot write the design file"),
+    ("design pi", lambda f: ["design", "pi", "--design", f["wrongkey.yaml"]], 2,
+     r"wrongkey\.yaml: missing key 'plant'"),
+    ("design pi", lambda f: ["design", "pi", "--design", f["design.yaml"], "--kp", "nan",
+                             "--ki", "1"], 2, r"--kp and --ki: expected finite gains"),
+    ("design check", lambda f: ["design", "check", "--design", f["design-badtau.yaml"]], 2,
+     r"design-badtau\.yaml: key 'dpf\.tau_s': expected a finite number, got 'abc'"),
+    ("design check", lambda f: ["design", "check", "--design", f["design.yaml"], "--bench",
+                                f["bench-wrongkey.yaml"]], 2,
+     r"bench-wrongkey\.yaml: unknown key 'foo'"),
+    ("design sweep", lambda f: ["design", "sweep", "--design", f["design.yaml"], "--step", "0"],
+     2, r"--lo, --hi, --step: expected 0 < lo <= hi and step > 0"),
+    ("design sweep", lambda f: ["design", "sweep", "--design", f["missing"]], 2,
+     r"nofile\.yaml: cannot read"),
+    ("design joint", lambda f: ["design", "joint", "--design", f["design.yaml"], "--loaded",
+                                f["wrongkey.yaml"], "--quick"], 2,
+     r"wrongkey\.yaml: unknown key 'foo'"),
+    ("link", lambda f: ["link", "--bench", f["missing"]], 2, r"nofile\.yaml: cannot read"),
+    ("link", lambda f: ["link", "--bench", f["bench-wrongkey.yaml"]], 2,
+     r"bench-wrongkey\.yaml: unknown key 'foo'"),
+    ("emulator", lambda f: ["emulator", "--bench", f["badyaml.yaml"]], 2,
+     r"badyaml\.yaml: not valid YAML"),
+    ("run", lambda f: ["run", "--bench", BENCH, "--design", f["design-badtau.yaml"],
+                       "--experiment", "step", "--out", f["missing_dir"] + "/r.mcap"], 2,
+     r"key 'dpf\.tau_s'"),
+    ("run", lambda f: ["run", "--bench", f["missing"], "--design", f["design.yaml"],
+                       "--experiment", "step"], 2, r"nofile\.yaml: cannot read"),
+    ("run", lambda f: ["run", "--bench", BENCH, "--design", f["design.yaml"], "--experiment",
+                       "step", "--out", f["plain.txt"] + "/r.mcap"], 2,
+     r"plain\.txt/r\.mcap: cannot create the log file"),
+    ("metrics", lambda f: [
+        "metrics", f["garbage.mcap"]], 2, r"garbage\.mcap: not an MCAP file"),
+    ("metrics", lambda f: ["metrics", f["damaged.mcap"]], 2,
+     r"damaged\.mcap: malformed MCAP record"),
+    ("metrics", lambda f: ["metrics", f["missing_dir"]], 2, r"no-such-dir: no such log file"),
+    ("report", lambda f: ["report", f["garbage.mcap"], "--out", f["missing_dir"]], 2,
+     r"garbage\.mcap: not an MCAP file"),
+    ("report", lambda f: ["report", f["missing_dir"], "--out", f["missing_dir"]], 2,
+     r"no-such-dir: no such log file or directory"),
+    ("report", lambda f: ["report", f["good.mcap"], "--out", f["plain.txt"]], 2,
+     r"plain\.txt: cannot create the report directory"),
+    ("compare", lambda f: ["compare", f["damaged.mcap"], f["good.mcap"]], 2,
+     r"damaged\.mcap: malformed MCAP record"),
+    ("compare", lambda f: ["compare", f["good.mcap"], f["missing_dir"]], 2,
+     r"no-such-dir: no such log file or directory"),
+    ("suite", lambda f: ["suite", "--bench", f["missing"]], 2, r"nofile\.yaml: no such file"),
+    ("suite", lambda f: ["suite", "--bench", BENCH, "--loaded-bench", BENCH, "--designs",
+                         f["missing_dir"]], 2, r"no-such-dir: no such file"),
+]
+
+
+def test_every_subcommand_has_a_case() -> None:
+    from hil.cli import SUBCOMMANDS
+
+    covered = {c[0].split()[0] for c in CASES}
+    design_steps = {c[0].split()[1] for c in CASES if c[0].startswith("design ")}
+    assert covered == set(SUBCOMMANDS)
+    assert design_steps == {"roots", "dpf", "pi", "check", "sweep", "joint"}
+
+
+@pytest.mark.parametrize(("name", "argv", "code", "pattern"), CASES,
+                         ids=[f"{c[0]}-{i}" for i, c in enumerate(CASES)])
+def test_bad_input_is_one_line(name: str, argv: Callable[[F], list[str]], code: int,
+                               pattern: str, files: F,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(argv(files))
+    err = capsys.readouterr().err
+    assert rc == code, err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("hil: error: ")
+    assert re.search(pattern, lines[0]), lines[0]
+
+
+def test_console_script_prints_no_traceback(files: F) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())",
+         "metrics", files["damaged.mcap"]],
+        capture_output=True, text=True, timeout=120, cwd=REPO, check=False)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert re.fullmatch(r"hil: error: .*damaged\.mcap: malformed MCAP record \(.*\)\n",
+                        proc.stderr)
+
+
+def test_damaged_fixture_is_an_mcap_error_without_the_fix(files: F) -> None:
+    """The damaged file really trips the mcap record parser (what the fix turns into a
+    LogError), so the case above tests something."""
+    import io
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.exceptions import McapError
+    from mcap.records import Attachment
+
+    body = Path(files["damaged.mcap"]).read_bytes()[len(MAGIC) + 9:]
+    with pytest.raises(McapError):
+        Attachment.read(ReadDataStream(io.BytesIO(body)))
