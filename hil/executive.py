@@ -32,7 +32,6 @@ import contextlib
 import dataclasses
 import datetime as _dt
 import gc
-import importlib
 import json
 import math
 import os
@@ -47,9 +46,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from drivers import open_box
+from drivers.config import box_config
+from drivers.linkbudget import budget
 from hil import __version__, yamlio
 from hil.bench import Bench
-from hil.controllers import ControllerSpec, make_controller
+from hil.controllers import Controller, make_controller
 from hil.designfile import Design
 from hil.errors import BoxError, LinkError
 from hil.experiments import Experiment
@@ -111,12 +113,7 @@ def check_link(bench: Bench, force: bool = False) -> str:
 
     Returns a one-line summary. With ``force`` a Ts that does not fit is only reported.
     """
-    try:
-        lb = importlib.import_module("drivers.linkbudget")
-        cfgmod = importlib.import_module("drivers.config")
-    except ImportError:
-        return "link budget: not available (drivers.linkbudget missing)"
-    b = lb.budget(cfgmod.box_config(bench), bench.ts_s)
+    b = budget(box_config(bench), bench.ts_s)
     if b.link is None:
         return "link budget: ideal link (no wire time)"
     text = (f"link budget: cycle {b.cycle_s * 1e6:.1f} us on the wire, bus load "
@@ -220,18 +217,6 @@ class _Signals:
             signal.signal(sig, old)
 
 
-def _open_box(bench: Bench) -> Any:
-    try:
-        drivers = importlib.import_module("drivers")
-        open_box = getattr(drivers, "open_box", None)
-        if open_box is None:
-            open_box = importlib.import_module("drivers.registry").open_box
-    except (ImportError, AttributeError):
-        raise BoxError("drivers.open_box is not available: the drivers package is "
-                       "not installed completely") from None
-    return open_box(bench)
-
-
 # ---------------------------------------------------------------- the run
 def run(
     bench: Bench, design: Design, experiment: Experiment, controller: str,
@@ -287,7 +272,7 @@ def run(
         "controller_spec": json.dumps(dataclasses.asdict(spec)),
         "link": link_text,
     }
-    the_box = box if box is not None else _open_box(bench)
+    the_box = box if box is not None else open_box(bench)
     prio = bench.realtime.priority if bench.pacing == "realtime" else 0
     with _Signals() as sigs, Recorder(path, start_unix_ns, ts_ns,
                                        writer_priority=max(prio - 1, 1) if prio else 0) as rec:
@@ -304,10 +289,10 @@ def run(
                 _realtime_sched(bench.realtime.priority, rec) if bench.pacing == "realtime"
                 else contextlib.nullcontext())
             with the_box as bx, rt_ctx:
-                res = _loop(bx, bench, ctrl, spec, r_um, sens, rec, sigs, progress)
+                res = _loop(bx, bench, ctrl, r_um, sens, rec, sigs, progress)
         except BoxError as exc:       # opening the box failed: nothing ran
             rec.event(ERROR, f"stop: box_error: {exc}")
-            res = _LoopOut(StopReason.BOX_ERROR, str(exc), 0, 0, 0, 0, 0, 0)
+            res = _LoopOut(StopReason.BOX_ERROR, str(exc), 0, 0, 0, 0, 0)
         wall = time.perf_counter() - t_wall
         reason = res.reason
         msg = MESSAGES[reason] + (f": {res.detail}" if res.detail else "")
@@ -337,11 +322,10 @@ class _LoopOut:
     overruns: int
     missing: int
     late: int
-    last_k: int
     box_counters: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
-def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any,
+def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
           sens: float, rec: Recorder, sigs: _Signals,
           progress: Callable[[float], None] | None) -> _LoopOut:
     ts = bench.ts_s
@@ -367,14 +351,12 @@ def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any
     sleep = time.sleep
     u = lim.safe_v
     y = 0.0
-    code = 0
     status = 0
     reason = StopReason.COMPLETED
     detail = ""
     overruns = over_row = 0
     warned_over = False
-    ctrl.reset(0.0)
-    primed = False
+    primed = False                # the controller is reset to the first good sample
     k = 0
     with _gc_paused():
         t0 = mono() + LEAD_NS
@@ -407,9 +389,8 @@ def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any
                 # hold the last output: u unchanged, controller not stepped
             else:
                 y = s.volts
-                code = s.code
                 status = s.status
-                stop = guard.sample(y, code, status, u)
+                stop = guard.sample(y, s.code, status, u)
                 if stop is StopReason.SENSOR_RANGE:
                     flags |= _F_RANGE
                 if not primed:
@@ -470,8 +451,9 @@ def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any
                 s = None
             if s is not None and s.seq == (k & 0xFFFF):
                 y, status = s.volts, s.status
-            rloop(k, r_v_list[min(k, n - 1)], y, r_v_list[min(k, n - 1)] - y, 0.0, 0.0, u_r,
-                  r_um_list[min(k, n - 1)], y * inv_sens, _F_RAMP, status)
+            r_v = r_v_list[min(k, n - 1)]
+            rloop(k, r_v, y, r_v - y, 0.0, 0.0, u_r, r_um_list[min(k, n - 1)], y * inv_sens,
+                  _F_RAMP, status)
             u = u_r
             k += 1
             n_ramp += 1
@@ -484,4 +466,4 @@ def _loop(box: Any, bench: Bench, ctrl: Any, spec: ControllerSpec, r_um_arr: Any
     except Exception as exc:  # the box may be gone; the run's result still gets written
         counters = {"box_health_error": str(exc)}
     return _LoopOut(reason, detail, k, n_ramp, overruns, guard.missing_total,
-                    guard.late_total, k - 1, counters)
+                    guard.late_total, counters)
