@@ -100,6 +100,9 @@ _MSG_HDR = "<BQHIQQ"
 _MSG_HDR_SIZE = struct.calcsize(_MSG_HDR)
 _LOOP_REC = struct.Struct(_MSG_HDR + LOOP_STRUCT.format[1:])
 _TIMING_REC = struct.Struct(_MSG_HDR + TIMING_STRUCT.format[1:])
+#: the Message records' length fields (record size minus opcode and length)
+_LOOP_LEN = _LOOP_REC.size - 9
+_TIMING_LEN = _TIMING_REC.size - 9
 _CDR = b"\x00\x01\x00\x00"
 # Chunk record head: opcode, length, start, end, uncompressed size, crc, compression length
 _CHUNK_HEAD = struct.Struct("<BQQQQII")
@@ -235,7 +238,7 @@ class Recorder:
         t = k * self.ts_ns
         lt = self.start_unix_ns + t
         buf = self._loop
-        buf.append(_LOOP_REC.pack(5, _LOOP_REC.size - 9, LOOP_CH, k & 0xFFFFFFFF, lt, lt,
+        buf.append(_LOOP_REC.pack(5, _LOOP_LEN, LOOP_CH, k & 0xFFFFFFFF, lt, lt,
                                   _CDR, k, t, r, y, e, u_pi, u_dpf, u, r_um, y_um, flags,
                                   box_status))
         if len(buf) >= self.chunk_steps:
@@ -246,7 +249,7 @@ class Recorder:
         """One ``/timing`` message for step ``k``."""
         lt = self.start_unix_ns + k * self.ts_ns
         buf = self._timing
-        buf.append(_TIMING_REC.pack(5, _TIMING_REC.size - 9, TIMING_CH, k & 0xFFFFFFFF, lt,
+        buf.append(_TIMING_REC.pack(5, _TIMING_LEN, TIMING_CH, k & 0xFFFFFFFF, lt,
                                     lt, _CDR, k, t_start_ns, compute_ns, lateness_ns, overruns))
         if len(buf) >= self.chunk_steps:
             self._flush_timing()
@@ -383,11 +386,10 @@ class Recorder:
                                  len(body))
         out = b"".join((head, cname, struct.pack("<Q", len(comp)), comp, index_head, body))
         index_len = len(index_head) + len(body)
-        chunk_bytes_len = chunk_len
         start = self._pos
         self._chunk_index.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
-            chunk_length=chunk_bytes_len, message_index_offsets={channel: start + chunk_len},
+            chunk_length=chunk_len, message_index_offsets={channel: start + chunk_len},
             message_index_length=index_len, compression=cname.decode(),
             compressed_size=len(comp), uncompressed_size=len(data)))
         st = self._stats
@@ -435,7 +437,8 @@ class Recorder:
         Footer(summary_start=summary_start, summary_offset_start=offset_start,
                summary_crc=0).write(fb)
         self._write(summary + fb.end() + MAGIC)
-        os.fsync(self._f.fileno()) if self._f is not None else None
+        assert self._f is not None
+        os.fsync(self._f.fileno())
 
 
 def read_messages(path: Path, topic: str | None = None
