@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hil import paper_values
 from hil.errors import DesignError
 from hil.locus import bandwidth, continuous_model, peak_db
 from hil.plant import Plant
@@ -41,8 +42,8 @@ from hil.predict_ct import closed_loop_dde, spectral_abscissa
 from hil.predict_dt import BenchTiming, closed_loop, discrete_model
 
 #: the paper's unloaded and loaded resonance frequencies, Hz (section IV.D)
-PAPER_UNLOADED_HZ = 1616.0
-PAPER_LOADED_HZ = 1415.0
+PAPER_UNLOADED_HZ = paper_values.RESONANCE_HZ["unloaded"]
+PAPER_LOADED_HZ = paper_values.RESONANCE_HZ["loaded"]
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ import math
 import re
 from typing import Any
 
+from hil import paper_values
 from hil.designfile import Design
 from hil.errors import DesignError
 from hil.placement import DEFAULT_G_MAX, DEFAULT_TOL, place_dpf
@@ -15,7 +16,7 @@ from hil.plant import Plant, load_plant
 from hil.roots import dpf_rightmost
 
 #: the paper's DPF (section III.A), printed beside ours
-PAPER_DPF = {"tau_s": 2.1721e-4, "g": 0.3292}
+PAPER_DPF = {k: paper_values.GAINS["pi+dpf"][k] for k in ("tau_s", "g")}
 #: the paper's bench sample period, for the delay in samples
 PAPER_TS_S = 5e-5
 #: argparse takes a value starting with '-' for an option unless it looks like a number;

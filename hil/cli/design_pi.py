@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from hil import paper_values
 from hil.bench import load_bench
 from hil.designfile import Design, load_design
 from hil.errors import ConfigError, DesignError
@@ -21,7 +22,7 @@ from hil.predict_dt import BenchTiming, closed_loop, discrete_model, predict_dis
 DEFAULT_BENCH = "benches/emulated.yaml"
 DEFAULT_LOADED = "designs/stage-loaded.yaml"
 #: the paper's gains (section III), the joint design's baseline
-PAPER_GAINS = {"g": 0.3292, "tau_s": 2.1721e-4, "kp": 0.3, "ki": 2800.0}
+PAPER_GAINS = {k: paper_values.GAINS["pi+dpf"][k] for k in ("g", "tau_s", "kp", "ki")}
 
 
 # ---------------------------------------------------------------- helpers
@@ -96,7 +97,7 @@ def _print_table(pred: dict[str, Any]) -> None:
         print(f"{k:20s}{''.join(row)}")
 
 
-def _emit(args: argparse.Namespace, data: dict[str, Any]) -> None:
+def _emit(data: dict[str, Any]) -> None:
     print(json.dumps(clean(data), indent=2))
 
 
@@ -146,7 +147,7 @@ def cmd_pi(args: argparse.Namespace) -> int:
            "gm_db": margins.gm_db, "pm_deg": margins.pm_deg,
            "predictions": design.sections["predictions"]}
     if args.json:
-        _emit(args, out)
+        _emit(out)
     else:
         print(f"{args.design}: kp = {kp:.6g}, ki = {ki:.6g} ({chosen}, {args.model} region "
               f"GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg)")
@@ -174,7 +175,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
         figs.check_figures(design, timing, Path(args.plot))
     if args.json:
-        _emit(args, {"continuous": pred["continuous"], "discrete": pred["discrete"]})
+        _emit({"continuous": pred["continuous"], "discrete": pred["discrete"]})
     else:
         print(f"{args.design} on {bench_path} (Ts = {timing.ts_s * 1e6:g} us)")
         _print_table(pred)
@@ -198,7 +199,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         figs.sweep_figure(res, Path(args.plot) / "bandwidth-vs-resonance.png")
     if args.json:
-        _emit(args, res)
+        _emit(res)
     else:
         print(f"{'scale':>7s}{'paper Hz':>10s}{'model Hz':>10s}{'ct bw Hz':>10s}{'ct pk dB':>9s}"
               f"{'dt bw Hz':>10s}{'dt pk dB':>9s}  stable(ct,dt)")
@@ -253,7 +254,7 @@ def cmd_joint(args: argparse.Namespace) -> int:
 
             figs.check_figures(new, timing, Path(args.plot), prefix="joint-")
     if args.json:
-        _emit(args, out)
+        _emit(out)
     else:
         print(f"joint design on {', '.join(pp['plant'] for pp in res.per_plant)} "
               f"({bench_path}, Ts = {timing.ts_s * 1e6:g} us): {res.seconds:.1f} s, "
