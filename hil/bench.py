@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from hil import yamlio
-from hil.errors import BenchError
+from hil.errors import BenchError, ConfigError
 
 _TOP = ("name", "description", "ts_s", "pacing", "box", "emulator", "limits", "realtime",
         "dpf_interp_order")
@@ -143,6 +143,6 @@ def load_bench(path: str | Path) -> Bench:
         data = yamlio.load_file(p)
     except BenchError:
         raise
-    except Exception as exc:
+    except ConfigError as exc:
         raise BenchError(str(exc)) from None
     return bench_from_mapping(data, str(p))

@@ -16,7 +16,6 @@ Names (paper section IV in brackets): ``bandwidth`` (white noise, Fig. 9),
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from hil import references as refs
 from hil.errors import ConfigError
+from hil.yamlio import check_number
 
 #: common keys and their defaults
 _COMMON: dict[str, Any] = {"offset_um": 20.0, "ramp_s": 0.02, "settle_s": 0.02}
@@ -113,8 +113,8 @@ class Experiment:
 
 
 def _num(name: str, key: str, v: Any, positive: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise ConfigError(f"experiment {name}: key '{key}': expected a finite number, got {v!r}")
+    check_number(v, lambda: ConfigError(
+        f"experiment {name}: key '{key}': expected a finite number, got {v!r}"))
     if positive and v <= 0:
         raise ConfigError(f"experiment {name}: key '{key}': expected a number > 0, got {v!r}")
     return float(v)

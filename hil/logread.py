@@ -44,7 +44,7 @@ OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x03, 0x04, 0x05, 0x06
 OP_ATTACHMENT, OP_METADATA, OP_DATA_END, OP_FOOTER = 0x09, 0x0C, 0x0F, 0x02
 _MSG_HEAD = 2 + 4 + 8 + 8  # channel_id, sequence, log_time, publish_time
 _REC_HEAD = 1 + 8  # opcode, length
-TIMING_TOPIC = "/timing"
+TIMING_TOPIC = loopschema.TIMING_TOPIC
 Buf = bytes | memoryview
 EVENTS_TOPIC = "/events"
 

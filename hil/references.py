@@ -26,11 +26,6 @@ def triangle(t: Array, freq_hz: float, pp_um: float, offset_um: float) -> Array:
     return offset_um + 0.5 * pp_um * tri
 
 
-def step(t: Array, t_step_s: float, step_um: float, offset_um: float) -> Array:
-    """``offset_um`` before ``t_step_s``, ``offset_um + step_um`` from it on."""
-    return np.where(np.asarray(t) >= t_step_s, offset_um + step_um, offset_um).astype(float)
-
-
 def sine(t: Array, freq_hz: float, amp_um: float, offset_um: float) -> Array:
     """``offset + amp*sin(2 pi f t)``."""
     return offset_um + amp_um * np.sin(2.0 * np.pi * freq_hz * np.asarray(t, dtype=float))
