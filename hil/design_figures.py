@@ -1,7 +1,9 @@
-"""Design figures as PNG (matplotlib, Agg backend): Fig. 4, 6, 7, 8, closed loop, step, Fig. 14.
+"""Design figures as PNG: Fig. 4, 6, 7, 8, closed loop, step, Fig. 14.
 
 Every function takes plain inputs and writes one file; nothing here computes
-a figure the prediction modules do not already compute.
+a figure the prediction modules do not already compute. Matplotlib is used
+through :class:`~matplotlib.figure.Figure` (Agg canvas): no pyplot state, and the
+process's matplotlib backend is left alone.
 """
 
 from __future__ import annotations
@@ -9,14 +11,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from hil.designfile import Design
-from hil.locus import Region, continuous_model, critical_curves, critical_frequency
+from hil.locus import Region, continuous_model, critical_curves, critical_frequency, outer_plant
 from hil.plant import Plant
 from hil.predict_ct import closed_loop_dde
 from hil.predict_ct import step_response as ct_step
@@ -24,11 +23,10 @@ from hil.predict_dt import BenchTiming, closed_loop, discrete_model
 from hil.predict_dt import step_response as dt_step
 
 
-def _save(fig: Any, path: Path) -> Path:
+def _save(fig: Figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -37,8 +35,9 @@ def plant_with_dpf(plant: Plant, g: float, tau_s: float, path: Path) -> Path:
     f = np.logspace(0, 4, 2000)
     s = 2j * np.pi * f
     gs = plant(s)
-    ps = gs / (1 - gs * g * (1 - np.exp(-s * tau_s)))
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    ps = outer_plant(plant, g, tau_s, s)
+    fig = Figure(figsize=(7, 6))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     for h, lab in ((gs, "without DPF"), (ps, f"with DPF (g={g:.4g}, tau={tau_s:.4g} s)")):
         a1.semilogx(f, 20 * np.log10(np.abs(h)), label=lab)
         a2.semilogx(f, np.degrees(np.unwrap(np.angle(h))), label=lab)
@@ -57,7 +56,8 @@ def critical(plant: Plant, g: float, tau_s: float, path: Path) -> Path:
     w_c = critical_frequency(continuous_model(plant, g, tau_s))
     w = np.linspace(1.0, 2.0 * w_c, 2000)
     gw, hw = critical_curves(plant, g, tau_s, w)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
     ax.plot(w, gw, label="g(w) = N_I D_R")
     ax.plot(w, hw, "--", label="h(w) = D_I N_R")
     ax.axvline(w_c, color="k", lw=0.8)
@@ -73,7 +73,8 @@ def critical(plant: Plant, g: float, tau_s: float, path: Path) -> Path:
 def region_figure(region: Region, path: Path, point: tuple[float, float] | None = None,
                   title: str = "Fig. 8", margins: bool = True) -> Path:
     """Fig. 7 (``margins=False``: the stability region) or Fig. 8 (GM and PM loci, the point)."""
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig = Figure(figsize=(7, 5))
+    ax = fig.subplots()
     st = region.stability.polygon()
     ax.fill(st[:, 0], st[:, 1], color="0.85", label="stable (A=1, phi=0)")
     ax.plot(region.stability.kp, region.stability.ki, "k", lw=1)
@@ -103,7 +104,8 @@ def closed_loop_bode(design: Design, timing: BenchTiming, path: Path) -> Path:
     w = 2 * np.pi * f
     tc = continuous_model(p, g, tau).closed(kp, ki, w)
     td = discrete_model(p, g, tau, timing).closed(kp, ki, w)
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig = Figure(figsize=(7, 6))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     for t, lab in ((tc, "continuous"), (td, f"discrete (Ts = {timing.ts_s * 1e6:g} us)")):
         a1.semilogx(f, 20 * np.log10(np.abs(t)), label=lab)
         a2.semilogx(f, np.degrees(np.unwrap(np.angle(t))), label=lab)
@@ -125,7 +127,8 @@ def step_figure(design: Design, timing: BenchTiming, path: Path) -> Path:
     tc, yc = ct_step(closed_loop_dde(p, g, tau, kp, ki), t_end_s=0.005)
     td, yd = dt_step(closed_loop(p, g, tau, kp, ki, timing))
     keep = td <= 0.005
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
     ax.plot(tc * 1e3, yc, label="continuous")
     ax.step(td[keep] * 1e3, yd[keep], where="post", label="discrete (as the bench runs)")
     ax.axhline(1.0, color="k", lw=0.6)
@@ -143,7 +146,8 @@ def sweep_figure(res: dict[str, Any], path: Path) -> Path:
     """Fig. 14 companion: predicted bandwidth against the resonance frequency."""
     rows = res["rows"]
     x = np.array([r["paper_hz"] for r in rows])
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
     for kind, mk in (("continuous", "o-"), ("discrete", "s-")):
         bw = np.array([r[kind]["bandwidth_hz"] if r[kind]["stable"] else np.nan for r in rows])
         ax.plot(x, bw, mk, label=kind)
