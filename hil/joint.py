@@ -29,8 +29,8 @@ from scipy.optimize import minimize
 from hil.errors import DesignError
 from hil.locus import Choice, best_point, margin_region, ripple_db
 from hil.plant import Plant
-from hil.predict_ct import closed_loop_dde, predict_continuous, spectral_abscissa
-from hil.predict_dt import BenchTiming, Zoh, closed_loop, discrete_model, predict_discrete, zoh
+from hil.predict_ct import predict_continuous
+from hil.predict_dt import BenchTiming, Zoh, discrete_model, loop_stable, predict_discrete, zoh
 
 
 @dataclass(frozen=True)
@@ -77,13 +77,9 @@ def is_stable(plants: list[Plant], g: float, tau_s: float, kp: float, ki: float,
               timing: BenchTiming, zohs: list[Zoh] | None = None) -> bool:
     """Sampled loop (eigenvalues) and continuous loop (rightmost root) stable on every plant."""
     zl: list[Zoh | None] = list(zohs) if zohs is not None else [None] * len(plants)
-    for p, zd in zip(plants, zl, strict=True):
-        if closed_loop(p, g, tau_s, kp, ki, timing, zd).spectral_radius() >= 1.0:
-            return False
-    for p in plants:
-        if spectral_abscissa(closed_loop_dde(p, g, tau_s, kp, ki)) >= 0.0:
-            return False
-    return True
+    return (all(loop_stable("discrete", p, g, tau_s, kp, ki, timing, zd)
+                for p, zd in zip(plants, zl, strict=True))
+            and all(loop_stable("continuous", p, g, tau_s, kp, ki, timing) for p in plants))
 
 
 def tune_pi(plants: list[Plant], g: float, tau_s: float, timing: BenchTiming,

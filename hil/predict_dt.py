@@ -32,7 +32,13 @@ from hil.errors import DesignError
 from hil.fracdelay import DelayTaps, delay_taps
 from hil.locus import CArr, FArr, FreqModel, bandwidth, loop_margins, peak_db, reference_frequency
 from hil.plant import Plant
-from hil.predict_ct import StepFigures, plant_state_space, step_metrics
+from hil.predict_ct import (
+    StepFigures,
+    closed_loop_dde,
+    plant_state_space,
+    spectral_abscissa,
+    step_metrics,
+)
 
 
 @dataclass(frozen=True)
@@ -243,6 +249,20 @@ def closed_loop(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     return ClosedLoop(a=a, b=b, c=y_row, ts_s=ts, layout=layout)
 
 
+def discrete_abscissa(rho: float, ts_s: float) -> float:
+    """``ln rho / Ts``: the continuous-equivalent decay rate of spectral radius ``rho``, 1/s."""
+    return float(np.log(max(rho, 1e-300)) / ts_s)
+
+
+def loop_stable(kind: str, plant: Plant, g: float, tau_s: float, kp: float, ki: float,
+                timing: BenchTiming, zd: Zoh | None = None) -> bool:
+    """Whether the PI+DPF loop is stable: ``kind`` ``discrete`` (the sampled loop,
+    ``max |eig| < 1``) or ``continuous`` (rightmost root of the DDE, ``Re < 0``)."""
+    if kind == "discrete":
+        return closed_loop(plant, g, tau_s, kp, ki, timing, zd).spectral_radius() < 1.0
+    return spectral_abscissa(closed_loop_dde(plant, g, tau_s, kp, ki)) < 0.0
+
+
 def step_response(cl: ClosedLoop, max_steps: int = 400_000) -> tuple[FArr, FArr]:
     """Unit step of ``r`` at SYNC 0: ``(t_k, y_k)``, long enough for the slowest mode to fade.
 
@@ -288,5 +308,5 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
         steps = step_metrics(t, y, 1.0 if ki != 0 else float(y[-1]))
     out.update(StepFigures.as_dict(steps))
     out["stable"] = bool(stable)
-    out["spectral_abscissa"] = float(np.log(max(rho, 1e-300)) / timing.ts_s)
+    out["spectral_abscissa"] = discrete_abscissa(rho, timing.ts_s)
     return out

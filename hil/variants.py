@@ -39,7 +39,7 @@ from hil.errors import DesignError
 from hil.locus import bandwidth, continuous_model, peak_db
 from hil.plant import Plant
 from hil.predict_ct import closed_loop_dde, spectral_abscissa
-from hil.predict_dt import BenchTiming, closed_loop, discrete_model
+from hil.predict_dt import BenchTiming, closed_loop, discrete_abscissa, discrete_model, loop_stable
 
 #: the paper's unloaded and loaded resonance frequencies, Hz (section IV.D)
 PAPER_UNLOADED_HZ = paper_values.RESONANCE_HZ["unloaded"]
@@ -156,10 +156,7 @@ def paper_scale_hz(scale: float | NDArray[np.float64]) -> float | NDArray[np.flo
 # ---------------------------------------------------------------- the sweep
 def _stable_at(plant: Plant, scale: float, g: float, tau_s: float, kp: float, ki: float,
                timing: BenchTiming, kind: str) -> bool:
-    p = move_resonance(plant, scale)
-    if kind == "discrete":
-        return closed_loop(p, g, tau_s, kp, ki, timing).spectral_radius() < 1.0
-    return spectral_abscissa(closed_loop_dde(p, g, tau_s, kp, ki)) < 0.0
+    return loop_stable(kind, move_resonance(plant, scale), g, tau_s, kp, ki, timing)
 
 
 def lowest_stable(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
@@ -223,7 +220,7 @@ def resonance_sweep(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
                             ("discrete", discrete_model(p, g, tau_s, timing))):
             if kind == "discrete":
                 rho = closed_loop(p, g, tau_s, kp, ki, timing).spectral_radius()
-                sa = float(np.log(max(rho, 1e-300)) / timing.ts_s)
+                sa = discrete_abscissa(rho, timing.ts_s)
             else:
                 sa = spectral_abscissa(closed_loop_dde(p, g, tau_s, kp, ki))
             row[kind] = {"bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),

@@ -16,8 +16,8 @@ from hil.designfile import Design, load_design
 from hil.errors import ConfigError, DesignError
 from hil.locus import FreqModel, continuous_model, margin_region
 from hil.plant import Plant, load_plant
-from hil.predict_ct import PREDICTION_KEYS, closed_loop_dde, predict_continuous, spectral_abscissa
-from hil.predict_dt import BenchTiming, closed_loop, discrete_model, predict_discrete
+from hil.predict_ct import PREDICTION_KEYS, predict_continuous
+from hil.predict_dt import BenchTiming, discrete_model, loop_stable, predict_discrete
 
 DEFAULT_BENCH = "benches/emulated.yaml"
 DEFAULT_LOADED = "designs/stage-loaded.yaml"
@@ -58,9 +58,7 @@ def _timing(bench_path: str | None) -> tuple[BenchTiming, str]:
 def _stability(kind: str, plant: Plant, g: float, tau_s: float,
                timing: BenchTiming) -> Any:
     def stable(kp: float, ki: float) -> bool:
-        if kind == "discrete":
-            return closed_loop(plant, g, tau_s, kp, ki, timing).spectral_radius() < 1.0
-        return spectral_abscissa(closed_loop_dde(plant, g, tau_s, kp, ki)) < 0.0
+        return loop_stable(kind, plant, g, tau_s, kp, ki, timing)
     return stable
 
 
