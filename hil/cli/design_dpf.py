@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import re
 from typing import Any
 
 from hil import paper_values
+from hil.cli.output import print_json
 from hil.designfile import Design
 from hil.errors import DesignError
 from hil.placement import DEFAULT_G_MAX, DEFAULT_TOL, place_dpf
@@ -111,7 +111,7 @@ def cmd_roots(args: argparse.Namespace) -> int:
     plant = load_plant(args.plant)
     roots = dpf_rightmost(plant, args.g, args.tau_s, count=args.count, m=args.m)
     if args.json:
-        print(json.dumps({"roots": [_c(complex(z)) for z in roots]}))
+        print_json({"roots": [_c(complex(z)) for z in roots]})
         return 0
     print(f"plant {plant.name} ({args.plant}), g = {args.g:g}, tau = {args.tau_s:g} s")
     print(f"{'re (rad/s)':>14} {'im (rad/s)':>14} {'f (Hz)':>10} {'zeta':>8}")
@@ -145,10 +145,10 @@ def cmd_dpf(args: argparse.Namespace) -> int:
     design = Design(plant=plant, sections={"target": _c(target), "dpf": dpf})
     design.save(args.out)
     if args.json:
-        print(json.dumps({
+        print_json({
             "tau_s": pl.tau_s, "g": pl.g, "root": _c(pl.root), "residual": pl.residual,
             "rightmost_confirmed": pl.rightmost_confirmed, "seconds": pl.seconds,
-        }))
+        })
         return 0
     print(summary(plant, target, pl.tau_s, pl.g, pl.root, pl.residual,
                   pl.rightmost_confirmed, pl.seconds, str(pl.method.get("name", "")), args.out))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ import numpy as np
 
 from hil import paper_values
 from hil.bench import load_bench
+from hil.cli.output import clean, print_json
 from hil.designfile import Design, load_design
 from hil.errors import ConfigError, DesignError
 from hil.locus import FreqModel, continuous_model, margin_region
@@ -26,22 +26,6 @@ PAPER_GAINS = {k: paper_values.GAINS["pi+dpf"][k] for k in ("g", "tau_s", "kp", 
 
 
 # ---------------------------------------------------------------- helpers
-def clean(obj: Any) -> Any:
-    """Plain data for JSON/YAML: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(obj, dict):
-        return {str(k): clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [clean(v) for v in obj]
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    return obj
-
-
 def _default(rel: str) -> str:
     """A default file: relative to the working directory, else to the source tree."""
     if Path(rel).exists():
@@ -95,10 +79,6 @@ def _print_table(pred: dict[str, Any]) -> None:
         print(f"{k:20s}{''.join(row)}")
 
 
-def _emit(data: dict[str, Any]) -> None:
-    print(json.dumps(clean(data), indent=2))
-
-
 # ---------------------------------------------------------------- pi
 def cmd_pi(args: argparse.Namespace) -> int:
     """``hil design pi``."""
@@ -145,7 +125,7 @@ def cmd_pi(args: argparse.Namespace) -> int:
            "gm_db": margins.gm_db, "pm_deg": margins.pm_deg,
            "predictions": design.sections["predictions"]}
     if args.json:
-        _emit(out)
+        print_json(out, indent=2)
     else:
         print(f"{args.design}: kp = {kp:.6g}, ki = {ki:.6g} ({chosen}, {args.model} region "
               f"GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg)")
@@ -173,7 +153,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
         figs.check_figures(design, timing, Path(args.plot))
     if args.json:
-        _emit({"continuous": pred["continuous"], "discrete": pred["discrete"]})
+        print_json({"continuous": pred["continuous"], "discrete": pred["discrete"]}, indent=2)
     else:
         print(f"{args.design} on {bench_path} (Ts = {timing.ts_s * 1e6:g} us)")
         _print_table(pred)
@@ -197,7 +177,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         figs.sweep_figure(res, Path(args.plot) / "bandwidth-vs-resonance.png")
     if args.json:
-        _emit(res)
+        print_json(res, indent=2)
     else:
         print(f"{'scale':>7s}{'paper Hz':>10s}{'model Hz':>10s}{'ct bw Hz':>10s}{'ct pk dB':>9s}"
               f"{'dt bw Hz':>10s}{'dt pk dB':>9s}  stable(ct,dt)")
@@ -252,7 +232,7 @@ def cmd_joint(args: argparse.Namespace) -> int:
 
             figs.check_figures(new, timing, Path(args.plot), prefix="joint-")
     if args.json:
-        _emit(out)
+        print_json(out, indent=2)
     else:
         print(f"joint design on {', '.join(pp['plant'] for pp in res.per_plant)} "
               f"({bench_path}, Ts = {timing.ts_s * 1e6:g} us): {res.seconds:.1f} s, "

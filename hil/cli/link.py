@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 from drivers.config import box_config
 from drivers.linkbudget import Budget, budget
 from hil.bench import load_bench
+from hil.cli.output import print_json
 
 
 def _text(source: str, cycle: str, via: str, b: Budget) -> str:
@@ -37,7 +37,7 @@ def _run(args: argparse.Namespace) -> int:
     cfg = box_config(bench)
     b = budget(cfg, bench.ts_s)
     if args.json:
-        print(json.dumps(b.as_json()))
+        print_json(b.as_json())
     else:
         w = b.link
         if w is None:

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from typing import Any
 
+from hil.cli.output import print_json
 from hil.logread import read_run
 from hil.metrics import run_metrics
 
@@ -53,8 +52,7 @@ def run(args: argparse.Namespace) -> int:
     """Compute and print the metrics of every file."""
     results = [run_metrics(read_run(f)) for f in args.files]
     if args.json:
-        json.dump({"runs": results}, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json({"runs": results}, indent=2)
     else:
         for m in results:
             print("\n".join(summary_lines(m)))

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from typing import Any
 
+from hil.cli.output import print_json
 from hil.compare import compare_paths, render
 from hil.report import report_paths
 
@@ -21,8 +20,7 @@ def _report(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     rows = compare_paths(args.a, args.b, args.a_controller, args.b_controller)
     if args.json:
-        json.dump({"a": args.a, "b": args.b, "rows": rows}, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        print_json({"a": args.a, "b": args.b, "rows": rows}, indent=2)
     else:
         print(render(rows, args.a, args.b))
     return 0

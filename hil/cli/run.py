@@ -9,7 +9,6 @@ command (see :class:`hil.safety.StopReason`).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 
 from hil import experiments
 from hil.bench import load_bench
+from hil.cli.output import print_json
 from hil.controllers import CONTROLLERS
 from hil.designfile import load_design
 from hil.errors import ConfigError
@@ -92,7 +92,7 @@ def main(args: argparse.Namespace) -> int:
     res = run(bench, design, exp, args.controller, out=args.out, seed=args.seed,
               progress=prog, force=args.force)
     if args.json:
-        print(json.dumps(res.as_json()))
+        print_json(res.as_json())
     else:
         print(f"hil run: {res.run_id}: {res.stop_reason} -- {res.message}")
         print(f"  log        {res.path}")
