@@ -434,7 +434,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
                 if not box.health().alive:
                     reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1}"
                     break
-                if progress is not None and k % PROGRESS_EVERY == 0:
+                # on the same phase as the health check (k % PROGRESS_EVERY == 0 never is)
+                if progress is not None and k % PROGRESS_EVERY == HEALTH_EVERY // 2:
                     progress(k / n)
         # ---- every stop ramps the output to the safe value (sampled, recorded, paced)
         ramp = stop_ramp(u, lim.safe_v, lim.ramp_v_per_s, ts)
