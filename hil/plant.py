@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hil import yamlio
-from hil.errors import PlantError
+from hil.errors import ConfigError, PlantError
 
 #: sensor sensitivity of the paper's stage, V per micrometre
 SENSOR_V_PER_UM = 0.148
@@ -73,8 +73,15 @@ class Plant:
     meta: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_coeffs(cls, num: ArrayLike, den: ArrayLike, **kw: Any) -> Plant:
+    def from_coeffs(
+        cls, num: ArrayLike, den: ArrayLike, *, name: str = "plant", source: str = "",
+        units: dict[str, str] | None = None, band_hz: tuple[float, float] | None = None,
+        sensor_v_per_um: float = SENSOR_V_PER_UM, meta: dict[str, Any] | None = None,
+    ) -> Plant:
         """Build a plant from coefficient lists, checking properness.
+
+        The keyword arguments are the dataclass fields of the same names (``units``
+        and ``meta`` default to the fields' defaults).
 
         Raises
         ------
@@ -100,7 +107,13 @@ class Plant:
         d_norm = d_arr / lead
         n_norm = np.zeros(d_arr.size)
         n_norm[d_arr.size - n_trim.size:] = n_trim / lead
-        return cls(num=n_norm, den=d_norm, **kw)
+        extra: dict[str, Any] = {}
+        if units is not None:
+            extra["units"] = units
+        if meta is not None:
+            extra["meta"] = meta
+        return cls(num=n_norm, den=d_norm, name=name, source=source, band_hz=band_hz,
+                   sensor_v_per_um=sensor_v_per_um, **extra)
 
     # ------------------------------------------------------------ properties
     @property
@@ -230,7 +243,7 @@ def load_plant(path: str | Path) -> Plant:
         data = yamlio.load_file(p)
     except PlantError:
         raise
-    except Exception as exc:  # ConfigError from the reader: re-type it
+    except ConfigError as exc:  # from the reader: re-type it
         raise PlantError(str(exc)) from None
     if isinstance(data, dict) and "plant" in data and "num" not in data:
         data = data["plant"]  # a design file also holds its plant
