@@ -127,7 +127,7 @@ def balance(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np
     return a * d[None, :] / d[:, None], b * d[None, :] / d[:, None]
 
 
-def _blocks(a: NDArray[np.float64], b: NDArray[np.float64], h: float) -> tuple[
+def _blocks(a: NDArray[np.float64], h: float) -> tuple[
     NDArray[np.float64], NDArray[np.float64], list[NDArray[np.float64]],
     list[NDArray[np.float64]]
 ]:
@@ -168,7 +168,7 @@ def floquet_matrix(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DEFAULT_M,
         a, b = balance(a, b)
     n = a.shape[0]
     h = tau_s / m
-    e1, e2, f_left, g_left = _blocks(a, b, h)
+    e1, e2, f_left, g_left = _blocks(a, h)
     N = (m + 1) * n
     P = np.eye(N)
     Q = np.zeros((N, N))
@@ -220,7 +220,7 @@ def reduced_floquet_matrix(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DE
     r = int(np.sum(sv > rank_tol * max(float(sv[0]) if sv.size else 0.0, 1e-300)))
     ub = u_b[:, :r] * sv[:r]          # B = ub @ vb^T
     vbt = vt_b[:r, :]
-    e1, e2, f_left, g_left = _blocks(a, b, h)
+    e1, e2, f_left, g_left = _blocks(a, h)
     fu = [f @ ub for f in f_left]
     gu = [g @ ub for g in g_left]
     k = (m + 1) * r + n

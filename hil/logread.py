@@ -270,7 +270,7 @@ class _Reader:
             if op in (OP_DATA_END, OP_FOOTER):
                 return
             if op == OP_CHUNK:
-                if not self._chunk(body, ln):
+                if not self._chunk(body):
                     self.truncated = True
                     return
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
@@ -283,7 +283,7 @@ class _Reader:
                 self.attachments[a.name] = bytes(a.data)
             pos = body + ln
 
-    def _chunk(self, body: int, ln: int) -> bool:
+    def _chunk(self, body: int) -> bool:
         d = self.data
         usize, crc = struct.unpack_from("<QI", d, body + 16)
         (clen,) = struct.unpack_from("<I", d, body + 28)
