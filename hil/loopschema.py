@@ -30,15 +30,22 @@ LOOP_FIELDS: tuple[tuple[str, str, str, str], ...] = (
     ("box_status", "uint32", "<u4", "status bits of the box's sample"),
 )
 
-LOOP_SCHEMA_NAME = "hil_msgs/msg/Loop"
-LOOP_TOPIC = "/loop"
-LOOP_SCHEMA_TEXT = "\n".join(f"{t} {n}  # {doc}" for n, t, _, doc in LOOP_FIELDS) + "\n"
-
 _CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 _FMT = {"uint64": "Q", "int64": "q", "float64": "d", "uint32": "I"}
-LOOP_STRUCT = struct.Struct("<4s" + "".join(_FMT[t] for _, t, _, _ in LOOP_FIELDS))
-LOOP_DTYPE = np.dtype([("_hdr", "V4")] + [(n, dt) for n, _, dt, _ in LOOP_FIELDS])
-assert LOOP_DTYPE.itemsize == LOOP_STRUCT.size
+
+
+def _layout(fields: tuple[tuple[str, str, str, str], ...]) -> tuple[str, struct.Struct, np.dtype]:
+    """The ros2msg schema text, the struct (CDR header first) and the numpy dtype of a record."""
+    text = "\n".join(f"{t} {n}  # {doc}" for n, t, _, doc in fields) + "\n"
+    st = struct.Struct("<4s" + "".join(_FMT[t] for _, t, _, _ in fields))
+    dtype = np.dtype([("_hdr", "V4")] + [(n, dt) for n, _, dt, _ in fields])
+    assert dtype.itemsize == st.size
+    return text, st, dtype
+
+
+LOOP_SCHEMA_NAME = "hil_msgs/msg/Loop"
+LOOP_TOPIC = "/loop"
+LOOP_SCHEMA_TEXT, LOOP_STRUCT, LOOP_DTYPE = _layout(LOOP_FIELDS)
 
 
 class LoopFlags(IntFlag):
@@ -82,10 +89,7 @@ TIMING_FIELDS: tuple[tuple[str, str, str, str], ...] = (
 
 TIMING_SCHEMA_NAME = "hil_msgs/msg/Timing"
 TIMING_TOPIC = "/timing"
-TIMING_SCHEMA_TEXT = "\n".join(f"{t} {n}  # {doc}" for n, t, _, doc in TIMING_FIELDS) + "\n"
-TIMING_STRUCT = struct.Struct("<4s" + "".join(_FMT[t] for _, t, _, _ in TIMING_FIELDS))
-TIMING_DTYPE = np.dtype([("_hdr", "V4")] + [(n, dt) for n, _, dt, _ in TIMING_FIELDS])
-assert TIMING_DTYPE.itemsize == TIMING_STRUCT.size
+TIMING_SCHEMA_TEXT, TIMING_STRUCT, TIMING_DTYPE = _layout(TIMING_FIELDS)
 
 
 def pack_timing(k: int, t_start_ns: int, compute_ns: int, lateness_ns: int, overruns: int) -> bytes:
