@@ -143,30 +143,41 @@ def make(name: str, params: dict[str, Any] | None = None) -> Experiment:
         raise ConfigError(f"experiment {name}: keys 'ramp_s', 'settle_s': expected >= 0")
     pre = p["ramp_s"] + p["settle_s"]
     if kind == "triangle":
-        f = _num(name, "freq_hz", p["freq_hz"], positive=True)
-        p["freq_hz"], p["pp_um"] = f, _num(name, "pp_um", p["pp_um"])
-        if "duration_s" in given:
-            p["cycles"] = max(1, round(_num(name, "duration_s", given["duration_s"]) * f))
-        for key in ("cycles", "settle_cycles"):
-            if isinstance(p[key], bool) or not isinstance(p[key], int) or p[key] < 0:
-                raise ConfigError(f"experiment {name}: key '{key}': expected an integer >= 0")
-        if p["cycles"] < 1:
-            raise ConfigError(f"experiment {name}: key 'cycles': expected an integer >= 1")
-        p["duration_s"] = p["cycles"] / f
-        p["t_start_s"] = pre + p["settle_cycles"] / f
+        _periodic(name, p, given, pre)
     else:
-        p["duration_s"] = _num(name, "duration_s", p["duration_s"], positive=True)
-        p["t_start_s"] = pre
-        for key in ("step_um", "pre_s", "rms_um", "amp_um", "freq_hz", "f0_hz", "f1_hz"):
-            if key in p:
-                p[key] = _num(name, key, p[key], positive=key.endswith("_hz"))
-        if kind == "step":
-            p["t_step_s"] = pre + p["pre_s"]
-        if kind == "noise":
-            band = p["band_hz"]
-            if not (isinstance(band, list | tuple) and len(band) == 2):
-                raise ConfigError(f"experiment {name}: key 'band_hz': expected [lo, hi] in Hz")
-            p["band_hz"] = [_num(name, "band_hz", b) for b in band]
-            if isinstance(p["seed"], bool) or not isinstance(p["seed"], int):
-                raise ConfigError(f"experiment {name}: key 'seed': expected an integer")
+        _windowed(name, p, pre)
     return Experiment(name=name, params=p)
+
+
+def _periodic(name: str, p: dict[str, Any], given: dict[str, Any], pre: float) -> None:
+    """Check a triangle's keys in ``p``; fill in ``duration_s`` and ``t_start_s``."""
+    f = _num(name, "freq_hz", p["freq_hz"], positive=True)
+    p["freq_hz"], p["pp_um"] = f, _num(name, "pp_um", p["pp_um"])
+    if "duration_s" in given:
+        p["cycles"] = max(1, round(_num(name, "duration_s", given["duration_s"]) * f))
+    for key in ("cycles", "settle_cycles"):
+        if isinstance(p[key], bool) or not isinstance(p[key], int) or p[key] < 0:
+            raise ConfigError(f"experiment {name}: key '{key}': expected an integer >= 0")
+    if p["cycles"] < 1:
+        raise ConfigError(f"experiment {name}: key 'cycles': expected an integer >= 1")
+    p["duration_s"] = p["cycles"] / f
+    p["t_start_s"] = pre + p["settle_cycles"] / f
+
+
+def _windowed(name: str, p: dict[str, Any], pre: float) -> None:
+    """Check the keys of a non-periodic experiment in ``p``; fill in ``t_start_s`` (and
+    ``t_step_s`` of a step)."""
+    p["duration_s"] = _num(name, "duration_s", p["duration_s"], positive=True)
+    p["t_start_s"] = pre
+    for key in ("step_um", "pre_s", "rms_um", "amp_um", "freq_hz", "f0_hz", "f1_hz"):
+        if key in p:
+            p[key] = _num(name, key, p[key], positive=key.endswith("_hz"))
+    if p["kind"] == "step":
+        p["t_step_s"] = pre + p["pre_s"]
+    if p["kind"] == "noise":
+        band = p["band_hz"]
+        if not (isinstance(band, list | tuple) and len(band) == 2):
+            raise ConfigError(f"experiment {name}: key 'band_hz': expected [lo, hi] in Hz")
+        p["band_hz"] = [_num(name, "band_hz", b) for b in band]
+        if isinstance(p["seed"], bool) or not isinstance(p["seed"], int):
+            raise ConfigError(f"experiment {name}: key 'seed': expected an integer")
