@@ -332,7 +332,7 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
     lim = bench.limits
     ts_ns = round(ts * 1e9)
     realtime = bench.pacing == "realtime"
-    timeout = float(bench.box.get("timeout_s", 0.01))
+    timeout = box_config(bench).timeout_s     # validated by drivers, default there
     r_um_list = r_um_arr.tolist()
     r_v_list = (r_um_arr * sens).tolist()
     inv_sens = 1.0 / sens
