@@ -130,6 +130,7 @@ def test_every_subcommand_has_a_case() -> None:
     assert design_steps == {"roots", "dpf", "pi", "check", "sweep", "joint"}
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # g = 1e300
 @pytest.mark.parametrize(("name", "argv", "code", "pattern"), CASES,
                          ids=[f"{c[0]}-{i}" for i, c in enumerate(CASES)])
 def test_bad_input_is_one_line(name: str, argv: Callable[[F], list[str]], code: int,
