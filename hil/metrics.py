@@ -26,6 +26,7 @@ from scipy import signal
 from hil.errors import LogError
 from hil.logread import Run
 from hil.loopschema import LoopFlags
+from hil.yamlio import check_number
 
 _BLOCK = 1 << 21  # elements per vectorised block of the shift search
 
@@ -192,11 +193,20 @@ def best_shift(r: np.ndarray, y: np.ndarray, period_samples: int) -> Tracking:
         periods=n // p, period_samples=p, pp=pp)
 
 
+def _number(run: Run, key: str, default: float | None = None) -> float:
+    """``hil.run.params[key]`` as a float (``default`` when absent); LogError naming the key."""
+    v = run.params.get(key, default)
+    if v is None:
+        raise LogError(f"{run.path}: hil.run.params has no {key!r}")
+    return check_number(v, lambda: LogError(
+        f"{run.path}: hil.run.params.{key}: expected a finite number, got {v!r}"))
+
+
 def window(run: Run) -> tuple[int, int]:
     """[i0, i1): the measured window t_start_s <= t < t_start_s + duration_s, cut where
     the executive began ramping to the safe output (a stop), if earlier."""
     p = run.params
-    t0 = float(p.get("t_start_s", 0.0))
+    t0 = _number(run, "t_start_s", 0.0)
     t = run.t_s
     i0 = int(np.searchsorted(t, t0 - 1e-12))
     dur = p.get("duration_s")
@@ -407,8 +417,11 @@ def frequency_response(run: Run, nperseg: int | None = None) -> FreqResponse:
     fs = 1.0 / run.ts_s
     if not (isinstance(band, list | tuple) and len(band) == 2):
         band = [1.0, fs / 2]
+    lo, hi = (check_number(b, lambda: LogError(
+        f"{run.path}: hil.run.params.band_hz: expected [lo, hi] in Hz, got {band!r}"))
+        for b in band)
     r, y = run.col("r_um")[i0:i1], run.col("y_um")[i0:i1]
-    return h1_estimate(r, y, fs, (float(band[0]), float(band[1])), nperseg=nperseg)
+    return h1_estimate(r, y, fs, (lo, hi), nperseg=nperseg)
 
 
 # --------------------------------------------------------------------------- step
@@ -470,7 +483,8 @@ def step_response(t: np.ndarray, y: np.ndarray, t_step: float, step: float | Non
 
 def step(run: Run) -> Step:
     """Step figures of a step run (um)."""
-    t_step = float(run.params.get("t_step_s", run.params.get("t_start_s", 0.0)))
+    t_step = (_number(run, "t_step_s") if "t_step_s" in run.params
+              else _number(run, "t_start_s", 0.0))
     s = run.params.get("step_um")
     _, i1 = window(run)
     return step_response(run.t_s[:i1], run.col("y_um")[:i1], t_step,

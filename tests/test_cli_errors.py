@@ -53,6 +53,9 @@ def files(tmp_path: Path) -> dict[str, str]:
     good = write_run(tmp_path / "good.mcap", tri, tri, params={
         "kind": "triangle", "freq_hz": 500.0, "duration_s": 0.02, "t_start_s": 0.0})
     out["good.mcap"] = str(good)
+    bad = write_run(tmp_path / "badparams.mcap", tri, tri, params={
+        "kind": "triangle", "freq_hz": 500.0, "duration_s": 0.02, "t_start_s": "abc"})
+    out["badparams.mcap"] = str(bad)
     return out
 
 
@@ -105,6 +108,8 @@ CASES: list[tuple[str, Callable[[F], list[str]], int, str]] = [
     ("metrics", lambda f: ["metrics", f["damaged.mcap"]], 2,
      r"damaged\.mcap: malformed MCAP record"),
     ("metrics", lambda f: ["metrics", f["missing_dir"]], 2, r"no-such-dir: no such log file"),
+    ("metrics", lambda f: ["metrics", f["badparams.mcap"]], 2,
+     r"badparams\.mcap: hil\.run\.params\.t_start_s: expected a finite number, got 'abc'"),
     ("report", lambda f: ["report", f["garbage.mcap"], "--out", f["missing_dir"]], 2,
      r"garbage\.mcap: not an MCAP file"),
     ("report", lambda f: ["report", f["missing_dir"], "--out", f["missing_dir"]], 2,
