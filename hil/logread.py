@@ -25,6 +25,7 @@ import functools
 import importlib
 import io
 import json
+import math
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -93,8 +94,12 @@ class Run:
 
     @property
     def ts_s(self) -> float:
-        """Sample period, s (metadata ``hil.run.ts_s``)."""
-        return _meta_float(self, "ts_s")
+        """Sample period, s (metadata ``hil.run.ts_s``; LogError unless finite and > 0)."""
+        ts = _meta_float(self, "ts_s")
+        if not (math.isfinite(ts) and ts > 0):
+            raise LogError(f"{self.path}: metadata hil.run.ts_s: expected a sample period > 0 s, "
+                           f"got {ts!r}")
+        return ts
 
     @property
     def run_id(self) -> str:

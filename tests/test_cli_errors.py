@@ -56,6 +56,9 @@ def files(tmp_path: Path) -> dict[str, str]:
     bad = write_run(tmp_path / "badparams.mcap", tri, tri, params={
         "kind": "triangle", "freq_hz": 500.0, "duration_s": 0.02, "t_start_s": "abc"})
     out["badparams.mcap"] = str(bad)
+    zero = write_run(tmp_path / "zerots.mcap", tri, tri, ts_s=0.0, params={
+        "kind": "triangle", "freq_hz": 500.0, "duration_s": 0.02, "t_start_s": 0.0})
+    out["zerots.mcap"] = str(zero)
     return out
 
 
@@ -110,6 +113,8 @@ CASES: list[tuple[str, Callable[[F], list[str]], int, str]] = [
     ("metrics", lambda f: ["metrics", f["missing_dir"]], 2, r"no-such-dir: no such log file"),
     ("metrics", lambda f: ["metrics", f["badparams.mcap"]], 2,
      r"badparams\.mcap: hil\.run\.params\.t_start_s: expected a finite number, got 'abc'"),
+    ("report", lambda f: ["report", f["zerots.mcap"], "--out", f["missing_dir"]], 2,
+     r"zerots\.mcap: metadata hil\.run\.ts_s: expected a sample period > 0 s, got 0\.0"),
     ("report", lambda f: ["report", f["garbage.mcap"], "--out", f["missing_dir"]], 2,
      r"garbage\.mcap: not an MCAP file"),
     ("report", lambda f: ["report", f["missing_dir"], "--out", f["missing_dir"]], 2,
