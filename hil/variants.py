@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from hil import paper_values
 from hil.errors import DesignError
@@ -146,11 +146,6 @@ def move_resonance(plant: Plant, scale: float, name: str | None = None) -> Plant
 def loaded_plant(plant: Plant) -> Plant:
     """The paper's loaded stage: resonance scaled by 1415 / 1616."""
     return move_resonance(plant, PAPER_LOADED_HZ / PAPER_UNLOADED_HZ, name="stage-loaded")
-
-
-def paper_scale_hz(scale: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
-    """A resonance scale expressed in the paper's Hz (1616 Hz = scale 1)."""
-    return PAPER_UNLOADED_HZ * scale
 
 
 # ---------------------------------------------------------------- the sweep
