@@ -57,8 +57,8 @@ class DPF:
         self.g = float(g)
         self.taps = taps
         self._n = taps.length                       # samples of history, y[k] .. y[k-n+1]
-        self._offsets = [taps.first + i for i in range(int(taps.taps.size))]
-        self._coef = [float(c) for c in taps.taps]
+        #: (offset back from y[k], coefficient) per tap, as plain Python numbers
+        self._stencil = [(taps.first + i, float(c)) for i, c in enumerate(taps.taps)]
         self._buf = [0.0] * self._n
         self._i = 0                                 # slot of y[k]
 
@@ -77,7 +77,7 @@ class DPF:
         buf = self._buf
         buf[i] = y
         yd = 0.0
-        for off, c in zip(self._offsets, self._coef, strict=True):
+        for off, c in self._stencil:
             j = i - off
             if j < 0:
                 j += n
