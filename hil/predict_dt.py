@@ -33,9 +33,11 @@ from hil.fracdelay import DelayTaps, delay_taps
 from hil.locus import CArr, FArr, FreqModel, bandwidth, loop_margins, peak_db, reference_frequency
 from hil.plant import Plant
 from hil.predict_ct import (
+    PREDICTION_KEYS,
     StepFigures,
     closed_loop_dde,
     plant_state_space,
+    predict_continuous,
     spectral_abscissa,
     step_metrics,
 )
@@ -310,3 +312,23 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     out["stable"] = bool(stable)
     out["spectral_abscissa"] = discrete_abscissa(rho, timing.ts_s)
     return out
+
+
+def loop_predictions(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
+                     timing: BenchTiming, bench_file: str) -> dict[str, Any]:
+    """What a design file's ``predictions`` section holds.
+
+    Returns
+    -------
+    dict
+        ``{"continuous": {...}, "discrete": {...}, "bench": {...}}``: the figures of
+        :func:`hil.predict_ct.predict_continuous` and :func:`predict_discrete` (keys
+        ``PREDICTION_KEYS``) and the bench timing the discrete loop was predicted for.
+    """
+    ct = predict_continuous(plant, g, tau_s, kp, ki)
+    dt = predict_discrete(plant, g, tau_s, kp, ki, timing)
+    return {"continuous": {k: ct[k] for k in PREDICTION_KEYS},
+            "discrete": {k: dt[k] for k in PREDICTION_KEYS},
+            "bench": {"file": bench_file, "ts_s": timing.ts_s,
+                      "dpf_interp_order": timing.interp_order,
+                      "link_delay_samples": timing.link_delay_samples}}

@@ -90,8 +90,7 @@ REPO_DESIGNS = Path(__file__).resolve().parents[1] / "designs"
 
 def _paper_design(kind: str, design_dir: Path, bench: Bench) -> tuple[Design, str]:
     """The paper's design from the paper's gains, predicted by the design module."""
-    from hil.predict_ct import predict_continuous
-    from hil.predict_dt import BenchTiming, predict_discrete
+    from hil.predict_dt import BenchTiming, loop_predictions
 
     plant_file = design_dir / "stage-paper.yaml"
     if not plant_file.exists():
@@ -103,10 +102,8 @@ def _paper_design(kind: str, design_dir: Path, bench: Bench) -> tuple[Design, st
     sections: dict[str, Any] = {"pi": {"kp": kp, "ki": ki, "chosen_by": "given"}}
     if g:
         sections["dpf"] = {"tau_s": tau, "g": g}
-    sections["predictions"] = {
-        "continuous": predict_continuous(plant, g, tau, kp, ki),
-        "discrete": predict_discrete(plant, g, tau, kp, ki, BenchTiming.from_bench(bench)),
-    }
+    sections["predictions"] = loop_predictions(plant, g, tau, kp, ki,
+                                               BenchTiming.from_bench(bench), bench.source)
     return (Design(plant=plant, sections=sections, source=f"<paper {kind} gains>"),
             f"{kind}: the paper's gains on {plant_file} (design file missing)")
 

@@ -16,8 +16,8 @@ from hil.designfile import Design, load_design
 from hil.errors import ConfigError, DesignError
 from hil.locus import FreqModel, continuous_model, margin_region
 from hil.plant import Plant, load_plant
-from hil.predict_ct import PREDICTION_KEYS, predict_continuous
-from hil.predict_dt import BenchTiming, discrete_model, loop_stable, predict_discrete
+from hil.predict_ct import PREDICTION_KEYS
+from hil.predict_dt import BenchTiming, discrete_model, loop_predictions, loop_stable
 
 DEFAULT_BENCH = "benches/emulated.yaml"
 DEFAULT_LOADED = "designs/stage-loaded.yaml"
@@ -53,15 +53,10 @@ def _model(kind: str, plant: Plant, g: float, tau_s: float, timing: BenchTiming)
 
 
 def predictions(design: Design, timing: BenchTiming, bench_path: str) -> dict[str, Any]:
-    """``{"continuous": {...}, "discrete": {...}, "bench": path}`` for a design with PI gains."""
-    p, g, tau, kp, ki = design.plant, design.g, design.tau_s, design.kp, design.ki
-    ct = predict_continuous(p, g, tau, kp, ki)
-    dt = predict_discrete(p, g, tau, kp, ki, timing)
-    return {"continuous": {k: ct[k] for k in PREDICTION_KEYS},
-            "discrete": {k: dt[k] for k in PREDICTION_KEYS},
-            "bench": {"file": bench_path, "ts_s": timing.ts_s,
-                      "dpf_interp_order": timing.interp_order,
-                      "link_delay_samples": timing.link_delay_samples}}
+    """``{"continuous": {...}, "discrete": {...}, "bench": {...}}`` for a design with PI gains
+    (:func:`hil.predict_dt.loop_predictions`)."""
+    return loop_predictions(design.plant, design.g, design.tau_s, design.kp, design.ki, timing,
+                            bench_path)
 
 
 def _print_table(pred: dict[str, Any]) -> None:
