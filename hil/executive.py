@@ -291,8 +291,7 @@ def run(
             with the_box as bx, rt_ctx:
                 res = _loop(bx, bench, ctrl, r_um, sens, rec, sigs, progress)
         except BoxError as exc:       # opening the box failed: nothing ran
-            rec.event(ERROR, f"stop: box_error: {exc}")
-            res = _LoopOut(StopReason.BOX_ERROR, str(exc), 0, 0, 0, 0, 0)
+            res = _LoopOut(StopReason.BOX_UNREACHABLE, str(exc), 0, 0, 0, 0, 0)
         wall = time.perf_counter() - t_wall
         reason = res.reason
         msg = MESSAGES[reason] + (f": {res.detail}" if res.detail else "")

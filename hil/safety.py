@@ -43,6 +43,7 @@ class StopReason(Enum):
     SENSOR_FROZEN = ("sensor_frozen", 23)
     OVERRUNS = ("overruns", 24)
     BOX_ERROR = ("box_error", 25)
+    BOX_UNREACHABLE = ("box_unreachable", 3)  # the box could not be opened: nothing ran
     CONTROL_FAULT = ("control_fault", 26)   # non-finite command
 
     @property
@@ -66,6 +67,7 @@ MESSAGES: dict[StopReason, str] = {
     StopReason.SENSOR_FROZEN: "the sensor is frozen",
     StopReason.OVERRUNS: "too many real-time overruns in a row",
     StopReason.BOX_ERROR: "the box failed",
+    StopReason.BOX_UNREACHABLE: "the box could not be opened; nothing ran",
     StopReason.CONTROL_FAULT: "the controller produced a non-finite command",
 }
 

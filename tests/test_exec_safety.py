@@ -178,3 +178,19 @@ def test_limiter_and_ramp() -> None:
     assert u == pytest.approx(0.2) and f == int(LoopFlags.DAC_SATURATED | LoopFlags.SLEW_LIMITED)
     r = stop_ramp(4.0, 0.0, 1000.0, 5e-5)
     assert len(r) == 81 and r[-1] == 0.0 and max(abs(np.diff([4.0, *r]))) <= 0.05 + 1e-12
+
+
+def test_a_box_that_cannot_open_is_recorded_and_exits_3(tmp_path: Path) -> None:
+    # the emulator as its own process, which cannot start: its plant file is missing
+    b = bench(tmp_path, box={"can": {"interface": "udp_multicast", "channel": "239.74.163.2"}},
+              emulator={"run": "process", "plant": str(tmp_path / "missing.yaml")})
+    res = run(b, paper_design(), make("hold", {}), "pi+dpf", out=tmp_path / "x.mcap")
+    assert (res.stop_reason, res.exit_code, res.steps) == ("box_unreachable", 3, 0)
+    assert "exited before it was ready" in res.message and "missing.yaml" in res.message
+    with (tmp_path / "x.mcap").open("rb") as f:  # a complete file with no /loop message
+        reader = make_reader(f)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        events = [msg.data for _, _, msg in reader.iter_messages(topics=["/events"])]
+    assert meta["hil.result"]["stop_reason"] == "box_unreachable"
+    assert meta["hil.result"]["exit_code"] == "3"
+    assert b"stop: box_unreachable" in events[-1]

@@ -118,9 +118,10 @@ class EmulatorProcess:
                         return
                     if not line:
                         break
+        what = ("exited before it was ready" if self.proc.poll() is not None
+                else f"was not ready within {self.start_timeout_s:g} s")
         err = self._stop_and_collect()
-        raise BoxError(f"{self.bench_path}: the emulator process did not come up within "
-                       f"{self.start_timeout_s:g} s: {err or 'no output'}")
+        raise BoxError(f"{self.bench_path}: the emulator process {what}: {err or 'no output'}")
 
     def _stop_and_collect(self) -> str:
         proc, self.proc = self.proc, None
