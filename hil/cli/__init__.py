@@ -23,8 +23,13 @@ SUBCOMMANDS: tuple[str, ...] = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The whole argument parser."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser; with ``only``, just that subcommand's module is imported.
+
+    Importing every subcommand pulls in scipy, matplotlib and python-can (about
+    1.5 s); a command line that names its subcommand loads only what it runs.
+    The others stay as bare entries so that the usage message still lists them.
+    """
     parser = argparse.ArgumentParser(
         prog="hil",
         description="HIL bench for DPF + PI control of piezo nanopositioning stages.",
@@ -34,13 +39,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in SUBCOMMANDS:
-        importlib.import_module(f"hil.cli.{name}").register(sub)
+        if only is None or name == only:
+            importlib.import_module(f"hil.cli.{name}").register(sub)
+        else:
+            sub.add_parser(name)
     return parser
+
+
+def _command_in(argv: Sequence[str]) -> str | None:
+    """The subcommand an argument list names (the first non-option word), if known."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in SUBCOMMANDS else None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hil`` console script."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_command_in(argv))
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.WARNING - 10 * min(args.verbose, 2),
