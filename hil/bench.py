@@ -23,6 +23,8 @@ A bench file is YAML::
       overrun_policy: warn        # warn | stop
       max_overruns_in_row: 10
       priority: 0                 # SCHED_FIFO priority of the loop thread (0: unchanged)
+      chunk_steps: 100            # log chunk size in real time (messages per channel)
+      writer_thread: false        # real time: chunks written by a writer thread, not inline
     dpf_interp_order: 1           # fractional delay: Lagrange order (1 = linear)
 
 The sections ``box`` and ``emulator`` belong to the drivers package, which
@@ -63,6 +65,8 @@ class Realtime:
     overrun_policy: str = "warn"
     max_overruns_in_row: int = 10
     priority: int = 0
+    chunk_steps: int = 100
+    writer_thread: bool = False
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,8 @@ def bench_from_mapping(data: Any, source: str) -> Bench:
         overrun_policy=rt.string("overrun_policy", "warn", choices=("warn", "stop")),
         max_overruns_in_row=rt.integer("max_overruns_in_row", 10, lo=1),
         priority=min(rt.integer("priority", 0, lo=0), 99),
+        chunk_steps=rt.integer("chunk_steps", 100, lo=1),
+        writer_thread=rt.boolean("writer_thread", False),
     )
     rt.check_unknown()
     box = sec.raw("box", expected="a mapping naming the box backend")

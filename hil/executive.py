@@ -273,9 +273,17 @@ def run(
         "link": link_text,
     }
     the_box = box if box is not None else open_box(bench)
-    prio = bench.realtime.priority if bench.pacing == "realtime" else 0
-    with _Signals() as sigs, Recorder(path, start_unix_ns, ts_ns,
-                                       writer_priority=max(prio - 1, 1) if prio else 0) as rec:
+    rt = bench.realtime
+    if bench.pacing == "realtime":
+        # in real time the chunks are small and written inline, in the step's slack: a
+        # writer thread takes the GIL back and forth with the loop (see docs/executive.md)
+        prio = rt.priority
+        rec_ctx = Recorder(path, start_unix_ns, ts_ns, chunk_steps=rt.chunk_steps,
+                           threaded=rt.writer_thread,
+                           writer_priority=max(prio - 1, 1) if prio else 0)
+    else:
+        rec_ctx = Recorder(path, start_unix_ns, ts_ns)
+    with _Signals() as sigs, rec_ctx as rec:
         rec.metadata("hil.run", meta)
         rec.attachment("design.yaml", "application/yaml",
                        _file_text(design.source, design.to_dict()))

@@ -16,11 +16,12 @@ from mcap.reader import make_reader
 
 from hil.bench import Limits
 from hil.cli import main as hil_main
-from hil.errors import LinkError
+from hil.errors import BenchError, LinkError
 from hil.executive import run
 from hil.experiments import make
 from hil.logread import read_run
 from hil.loopschema import LoopFlags
+from hil.recorder import _LOOP_REC
 from hil.safety import FROZEN_STEPS, Limiter, SampleGuard, StopReason, stop_ramp
 
 
@@ -126,6 +127,36 @@ def test_realtime_run_logs_timing(tmp_path: Path) -> None:
     assert res.overruns == int(over[-1])
     flags = log.col("flags")[:n_loop]
     np.testing.assert_array_equal((flags & LoopFlags.OVERRUN) != 0, tm["lateness_ns"] > 200_000)
+
+
+@pytest.mark.parametrize(("realtime", "per_chunk"), [
+    ({}, 100),                                            # default: inline, 100 a chunk
+    ({"writer_thread": True, "chunk_steps": 1000}, 1000),  # the writer thread, as in lockstep
+])
+def test_realtime_recorder_chunks(tmp_path: Path, realtime: dict[str, object],
+                                  per_chunk: int) -> None:
+    b = bench(tmp_path, pacing="realtime", ts_s=2e-4, realtime=realtime)
+    res = run(b, paper_design(), make("hold", {"duration_s": 0.3}), "pi",
+              out=tmp_path / "rt.mcap")
+    assert res.exit_code == 0
+    with open(res.path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    sizes = [c.uncompressed_size // _LOOP_REC.size for c in summary.chunk_indexes
+             if 1 in c.message_index_offsets]
+    # full chunks of per_chunk messages (an event flushes the loop's chunk early)
+    assert max(sizes) == per_chunk and sum(sizes) == res.steps
+    assert sizes.count(per_chunk) >= res.steps // per_chunk - 2
+    assert summary.statistics is not None
+    assert summary.statistics.channel_message_counts[1] == res.steps
+    assert read_run(res.path).col("k").tolist() == list(range(res.steps))
+
+
+def test_realtime_bench_keys_checked(tmp_path: Path) -> None:
+    with pytest.raises(BenchError, match="chunk_steps"):
+        bench(tmp_path, realtime={"chunk_steps": 0})
+    with pytest.raises(BenchError, match="writer_thread"):
+        bench(tmp_path, realtime={"writer_thread": "yes"})
 
 
 def test_link_budget_refuses_unless_forced(tmp_path: Path) -> None:
