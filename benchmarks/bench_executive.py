@@ -1,14 +1,15 @@
 """Executive benchmarks: lockstep speed (simulated / wall time) and real-time timing at 20 kHz.
 
-Run: ``.venv/bin/python benchmarks/bench_executive.py [--rt-seconds 10] [--skip-rt]``
+Run: ``.venv/bin/python benchmarks/bench_executive.py [--rt-seconds 10] [--rounds 2] [--skip-rt]``
 
 Printed, side by side in one run:
 1. per-step cost of the parts: box round trip (driver + virtual bus + emulator),
    controller step, recorder (threaded vs inline: mean and worst call on the loop thread);
 2. lockstep runs through ``hil.executive.run`` with the recorder on: simulated / wall time
    (target >= 1.5x real time at 20 kHz);
-3. a real-time run at 20 kHz: share of overruns, p50/p99/p99.9 lateness, compute time
-   (target <= 0.1 % overruns).
+3. real-time runs at 20 kHz, the recorder variants alternating (writer thread with
+   1000-message chunks / inline 100-message chunks, the default): share of overruns,
+   p50/p99/p99.9 lateness, compute time, the stalls by size (target <= 0.1 % overruns).
 """
 
 from __future__ import annotations
@@ -99,28 +100,59 @@ def lockstep(tmp: Path) -> None:
               f"{res.recorder_backlog_max}  [target >= 1.5x]")
 
 
-def realtime(tmp: Path, seconds: float, priority: int) -> None:
-    b = bench(tmp, f"rt{priority}", pacing="realtime", realtime={"priority": priority})
+#: the real-time recorder variants compared side by side (bench ``realtime:`` keys)
+RT_VARIANTS: dict[str, dict[str, object]] = {
+    "writer thread, 1000-message chunks": {"writer_thread": True, "chunk_steps": 1000},
+    "inline, 100-message chunks (default)": {},
+}
+
+
+def realtime(tmp: Path, seconds: float, priority: int, label: str = "",
+             keys: dict[str, object] | None = None) -> tuple[float, float, float]:
+    """One real-time run; prints its figures, returns (overrun %, p99, p99.9 lateness us)."""
+    b = bench(tmp, f"rt{priority}-{time.monotonic_ns()}", pacing="realtime",
+              realtime={"priority": priority, **(keys or {})})
     d = paper_design()
     exp = make("bandwidth", {"duration_s": seconds})
-    res = run(b, d, exp, "pi+dpf", out=tmp / f"rt{priority}.mcap")
+    res = run(b, d, exp, "pi+dpf", out=tmp / f"rt{priority}-{time.monotonic_ns()}.mcap")
     with open("/proc/loadavg") as f:
         load = f.read().split()[0]
     print(f"real time, realtime.priority = {priority} "
-          f"({'SCHED_FIFO' if priority else 'normal scheduling'}), load average {load}:")
+          f"({'SCHED_FIFO' if priority else 'normal scheduling'}), {label or 'default'}, "
+          f"load average {load}:")
     tm = read_run(res.path).timing
     assert tm is not None
     late = tm["lateness_ns"] / 1e3
     comp = tm["compute_ns"] / 1e3
     n = late.size
-    print(f"real time 20 kHz, {seconds:g} s ({n} steps): overruns {res.overruns} = "
-          f"{100 * res.overruns / n:.3f} %  [target <= 0.1 %]")
-    print(f"  lateness us: p50 {np.percentile(late, 50):.1f}  p99 {np.percentile(late, 99):.1f}"
-          f"  p99.9 {np.percentile(late, 99.9):.1f}  max {late.max():.0f}")
+    share = 100 * res.overruns / n
+    p99, p999 = float(np.percentile(late, 99)), float(np.percentile(late, 99.9))
+    print(f"  20 kHz, {seconds:g} s ({n} steps): overruns {res.overruns} = "
+          f"{share:.3f} %  [target <= 0.1 %]")
+    print(f"  lateness us: p50 {np.percentile(late, 50):.1f}  p99 {p99:.1f}"
+          f"  p99.9 {p999:.1f}  max {late.max():.0f}")
     print(f"  compute  us: p50 {np.percentile(comp, 50):.1f}  p99 {np.percentile(comp, 99):.1f}"
           f"  p99.9 {np.percentile(comp, 99.9):.1f}  max {comp.max():.0f}")
-    print(f"  steps later than Ts/2: {int(np.sum(late > 25))}, recorder backlog max "
-          f"{res.recorder_backlog_max}, gc during loop: disabled+frozen")
+    # where the overruns come from: stalls (runs of steps > 25 us late) by their peak;
+    # after a stall the loop catches up at Ts - compute per step, so one stall of
+    # 100 us makes ~2 overruns
+    over = late > ts_us(b.ts_s)
+    edges = np.diff(np.concatenate(([0], (late > 25).astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    peaks = np.array([late[a:e].max() for a, e in zip(starts, ends, strict=True)])
+    novs = np.array([over[a:e].sum() for a, e in zip(starts, ends, strict=True)])
+    parts_ = []
+    for lo, hi in ((25, 50), (50, 100), (100, 200), (200, 1000), (1000, np.inf)):
+        m = (peaks >= lo) & (peaks < hi) if peaks.size else np.zeros(0, bool)
+        parts_.append(f"{lo}-{hi:g} us: {int(m.sum())} ({int(novs[m].sum())} overruns)")
+    print("  stalls by peak lateness: " + ", ".join(parts_))
+    print(f"  recorder backlog max {res.recorder_backlog_max}, gc during loop: disabled+frozen")
+    return share, p99, p999
+
+
+def ts_us(ts_s: float) -> float:
+    """Ts in us (an overrun is a step starting more than Ts late)."""
+    return ts_s * 1e6
 
 
 def main() -> None:
@@ -129,6 +161,8 @@ def main() -> None:
     ap.add_argument("--skip-rt", action="store_true")
     ap.add_argument("--priority", type=int, default=10,
                     help="bench realtime.priority (SCHED_FIFO) of the main real-time run")
+    ap.add_argument("--rounds", type=int, default=2,
+                    help="real-time rounds of the recorder variants, alternating")
     a = ap.parse_args()
     gc.collect()
     with tempfile.TemporaryDirectory() as td:
@@ -136,7 +170,15 @@ def main() -> None:
         parts(tmp)
         lockstep(tmp)
         if not a.skip_rt:
-            realtime(tmp, a.rt_seconds, a.priority)
+            # the recorder variants alternate, A B A B, on the shared machine
+            got: dict[str, list[tuple[float, float, float]]] = {k: [] for k in RT_VARIANTS}
+            for _ in range(a.rounds):
+                for label, keys in RT_VARIANTS.items():
+                    got[label].append(realtime(tmp, a.rt_seconds, a.priority, label, keys))
+            print("real time side by side (overrun % / p99 / p99.9 lateness us, per round):")
+            for label, rows in got.items():
+                print(f"  {label:38s} " + "   ".join(
+                    f"{o:.3f} % / {p:.0f} / {q:.0f}" for o, p, q in rows))
             if a.priority:
                 realtime(tmp, min(a.rt_seconds, 3.0), 0)
 
