@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from exec_support import bench, paper_design  # type: ignore[import-not-found]  # noqa: E402
 
+import hil.executive as hx  # noqa: E402
 from drivers import registry  # noqa: E402
 from hil.controllers import make_controller  # noqa: E402
 from hil.executive import SWITCH_INTERVAL_S, run  # noqa: E402
@@ -180,7 +181,19 @@ def main() -> None:
                 print(f"  {label:38s} " + "   ".join(
                     f"{o:.3f} % / {p:.0f} / {q:.0f}" for o, p, q in rows))
             if a.priority:
-                realtime(tmp, min(a.rt_seconds, 3.0), 0)
+                # normal scheduling: the loop thread's timer slack 1 ns (default) against
+                # the kernel's 50 us, alternating
+                norm: dict[int, list[tuple[float, float, float]]] = {1: [], 50_000: []}
+                for _ in range(a.rounds):
+                    for slack in norm:
+                        hx.TIMER_SLACK_NS = slack
+                        norm[slack].append(realtime(tmp, min(a.rt_seconds, 3.0), 0,
+                                                    f"timer slack {slack} ns"))
+                hx.TIMER_SLACK_NS = 1
+                print("normal scheduling side by side (overrun % / p99 / p99.9 us):")
+                for slack, rows in norm.items():
+                    print(f"  timer slack {slack:6d} ns  " + "   ".join(
+                        f"{o:.3f} % / {p:.0f} / {q:.0f}" for o, p, q in rows))
 
 
 if __name__ == "__main__":
