@@ -135,7 +135,9 @@ class Recorder:
     queue_chunks : int
         Bound of the queue to the writer thread.
     threaded : bool
-        False writes each chunk inline on the caller's thread (for comparison).
+        False writes each chunk inline on the caller's thread (what a real-time run does,
+        with small chunks: no GIL shared with a writer thread); a failed write is reported
+        by :meth:`close` either way.
     writer_priority : int
         SCHED_FIFO priority of the writer thread (0: unchanged). A real-time loop at
         SCHED_FIFO needs its writer at real-time priority too: a writer preempted by
@@ -226,6 +228,9 @@ class Recorder:
             self._thread.join()
         try:
             self._finish()
+        except Exception:
+            if self._error is None:
+                raise
         finally:
             self._f.close()
         if self._error is not None:
@@ -289,8 +294,13 @@ class Recorder:
         if item is not None and item[0] == "chunk":
             self.messages += len(item[2])
         if not self.threaded:
-            if item is not None:
-                self._handle(item)
+            # as in the writer thread: a failed write is reported by close(), the loop
+            # (and its stop ramp) goes on
+            if item is not None and self._error is None:
+                try:
+                    self._handle(item)
+                except Exception as exc:
+                    self._error = exc
             return
         if item is None:               # closing: wait for room, order kept
             for it in self._backlog:

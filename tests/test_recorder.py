@@ -107,3 +107,19 @@ def test_sigkilled_run_leaves_its_complete_chunks(tmp_path: Path) -> None:
     np.testing.assert_array_equal(rows["k"], np.arange(rows.size))   # no gap
     log = read_run(out)                              # the review reader agrees
     assert log.steps == rows.size and log.result is None
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+@pytest.mark.parametrize("threaded", [True, False])
+def test_a_failed_write_is_reported_by_close(tmp_path: Path, threaded: bool) -> None:
+    # a full disk (/dev/full: every write fails with ENOSPC): the loop's calls go on,
+    # close() names the file and the error
+    rec = Recorder(tmp_path / "full.mcap", T0, 50_000, chunk_steps=100, threaded=threaded)
+    rec.open()
+    assert rec._f is not None
+    rec._f.close()
+    rec._f = open("/dev/full", "wb", buffering=0)
+    for k in range(350):
+        rec.loop(k, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0, 0)
+    with pytest.raises(LogError, match=r"full\.mcap: the recorder failed: .*No space"):
+        rec.close()
