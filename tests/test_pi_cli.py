@@ -159,3 +159,24 @@ def test_pi_without_critical_frequency_is_a_clear_error(
     p.write_text("kind: hil-design\nplant: {num: [1.0], den: [1.0, 10.0]}\n")
     assert main(["design", "pi", "--design", str(p)]) == 2
     assert "no critical frequency" in capsys.readouterr().err
+
+
+def test_pi_warns_where_the_sampled_loop_misses_the_margins(
+        paper_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # the paper's point is inside the continuous region, but on the 20 kHz bench its PM
+    # is 54 deg and its peak 1.08 dB (design.md: one sample of computation delay, ZOH)
+    assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
+                 "--kp", "0.3", "--ki", "2800", "--json"]) == 0
+    warnings = _json(capsys)["warnings"]
+    assert len(warnings) == 2
+    assert warnings[0].startswith("discrete pm_deg = 53.9") and "< 60 deg" in warnings[0]
+    assert warnings[1].startswith("discrete peak_db = 1.08 dB > 1 dB")
+    # text mode says it on stderr, with what to do about it
+    assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
+                 "--kp", "0.3", "--ki", "2800"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 2 and "--model discrete" in err
+    # a point chosen on the sampled loop itself meets what was asked there: no warning
+    assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
+                 "--model", "discrete", "--json"]) == 0
+    assert _json(capsys)["warnings"] == []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,23 @@ def _print_table(pred: dict[str, Any]) -> None:
         print(f"{k:20s}{''.join(row)}")
 
 
+def bench_warnings(pred: dict[str, Any], gm_db: float, pm_deg: float,
+                   peak_db: float) -> list[str]:
+    """What the loop as the bench runs it (the discrete prediction) misses of what was asked."""
+    d = pred["discrete"]
+    out = []
+    if not d.get("stable"):
+        return ["the sampled loop is UNSTABLE on this bench"]
+    for key, limit, unit, worse in (("gm_db", gm_db, "dB", float.__lt__),
+                                    ("pm_deg", pm_deg, "deg", float.__lt__),
+                                    ("peak_db", peak_db, "dB", float.__gt__)):
+        v = d.get(key)
+        if v is not None and worse(float(v), float(limit)):
+            rel = "<" if worse is float.__lt__ else ">"
+            out.append(f"discrete {key} = {float(v):.2f} {unit} {rel} {limit:g} {unit} asked")
+    return out
+
+
 # ---------------------------------------------------------------- pi
 def cmd_pi(args: argparse.Namespace) -> int:
     """``hil design pi``."""
@@ -116,15 +134,21 @@ def cmd_pi(args: argparse.Namespace) -> int:
         from hil import design_figures as figs
 
         figs.pi_figures(design, region, timing, Path(args.plot))
+    warnings = bench_warnings(design.sections["predictions"], args.gm_db, args.pm_deg,
+                              args.peak_db)
     out = {"kp": kp, "ki": ki, "chosen_by": chosen, "model": args.model,
            "gm_db": margins.gm_db, "pm_deg": margins.pm_deg,
-           "predictions": design.sections["predictions"]}
+           "predictions": design.sections["predictions"], "warnings": warnings}
     if args.json:
         print_json(out, indent=2)
     else:
         print(f"{args.design}: kp = {kp:.6g}, ki = {ki:.6g} ({chosen}, {args.model} region "
               f"GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg)")
         _print_table(design.sections["predictions"])
+        for w in warnings:
+            print(f"warning: on {bench_path}, {w}"
+                  + ("; choose with --model discrete" if args.model == "continuous" else ""),
+                  file=sys.stderr)
     return 0
 
 
