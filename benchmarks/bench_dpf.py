@@ -11,7 +11,7 @@ Prints, measured side by side in one run on this machine:
 4. a plain particle swarm on eq. (13), same box, same root evaluator, run until
    it reaches the required residual (1e-3 rad/s), and the ratio (target >= 20x).
 
-All timings run with BLAS held to one thread (hil.roots.single_threaded_blas),
+All timings run with BLAS held to one thread (hil.design.roots.single_threaded_blas),
 ours and the swarm alike; figure 1 is also given with the default threading.
 """
 
@@ -29,11 +29,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hil import grkm, spectral  # noqa: E402
-from hil.dde import dpf_dde  # noqa: E402
-from hil.placement import DEFAULT_G_MAX, default_tau_max, eq13_objective, place_dpf  # noqa: E402
-from hil.plant import Plant, load_plant  # noqa: E402
-from hil.roots import dpf_rightmost, single_threaded_blas  # noqa: E402
+from hil.design import grkm, spectral  # noqa: E402
+from hil.design.dde import dpf_dde  # noqa: E402
+from hil.design.placement import DEFAULT_G_MAX, default_tau_max, eq13_objective, place_dpf  # noqa: E402
+from hil.design.plant import Plant, load_plant  # noqa: E402
+from hil.design.roots import dpf_rightmost, single_threaded_blas  # noqa: E402
 
 TAU, G = 2.1721e-4, 0.3292
 TARGET = -3000 + 9769.9j

@@ -28,10 +28,12 @@ from typing import Any
 import can
 import yaml
 
-import drivers
+import drivers.bus
 import drivers.canbox
+import drivers.emulator.node
 from drivers.vbus import FastVirtualBus
-from hil.bench import Bench, load_bench
+from hil.loop.bench import Bench, load_bench
+from hil.loop.boxes import open_box
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = 40_000.0
@@ -127,7 +129,7 @@ def write_bench(tmp: Path, name: str, changes: dict[str, Any]) -> Path:
 
 def lockstep(bench: Bench, n: int) -> float:
     """Box.cycle per second (a slow sine command), best of 3."""
-    with drivers.open_box(bench) as box:
+    with open_box(bench) as box:
         timeout = 0.05
         volts = [5.0 + 2.0 * ((k % 400) / 200.0 - 1.0) for k in range(n)]
         seq = [0]
@@ -145,18 +147,21 @@ def lockstep(bench: Bench, n: int) -> float:
 @contextmanager
 def standard_virtual_bus() -> Iterator[None]:
     """Run the drivers on python-can's plain virtual bus (deepcopy per frame, queue.Queue)."""
-    original = drivers.canbox.open_bus
+    original = drivers.bus.open_bus
 
     def plain(cfg: Any, filters: Any) -> can.BusABC:
         if cfg.can.interface == "virtual":
             return can.Bus(interface="virtual", channel=cfg.can.channel, can_filters=filters)
         return original(cfg, filters)
 
-    drivers.canbox.open_bus = plain
+    users = (drivers.canbox, drivers.emulator.node)   # the driver's bus and the node's
+    for mod in users:
+        mod.open_bus = plain  # type: ignore[attr-defined]
     try:
         yield
     finally:
-        drivers.canbox.open_bus = original
+        for mod in users:
+            mod.open_bus = original  # type: ignore[attr-defined]
 
 
 def main() -> None:

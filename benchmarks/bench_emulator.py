@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import scipy.signal as sig
 
-from drivers.emulator import EmulatorConfig, StageModel, emulator_config_from_bench
+from drivers.emulator import EmulatorConfig, StageModel
 from drivers.emulator.calibration import (
     PAPER_OPEN_LOOP_WIDTH_100HZ_PCT,
     StepController,
@@ -26,9 +26,10 @@ from drivers.emulator.calibration import (
     open_loop_width,
     shifted_width,
 )
-from hil.bench import load_bench
-from hil.controllers import DPF, PIDPF, OpenLoop
-from hil.fracdelay import delay_taps
+from hil.design.fracdelay import delay_taps
+from hil.loop.bench import load_bench
+from hil.loop.controllers import DPF, PIDPF, OpenLoop
+from hil.loop.emulatorconfig import emulator_config_from_bench
 
 #: paper Table II at 100 Hz (section IV.C), %
 PAPER_TABLE2_100HZ = {"open-loop": 21.7859, "pi": 3.6391, "pi+dpf": 1.4249}

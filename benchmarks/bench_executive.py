@@ -5,7 +5,7 @@ Run: ``.venv/bin/python benchmarks/bench_executive.py [--rt-seconds 10] [--round
 Printed, side by side in one run:
 1. per-step cost of the parts: box round trip (driver + virtual bus + emulator),
    controller step, recorder (threaded vs inline: mean and worst call on the loop thread);
-2. lockstep runs through ``hil.executive.run`` with the recorder on: simulated / wall time
+2. lockstep runs through ``hil.loop.executive.run`` with the recorder on: simulated / wall time
    (target >= 1.5x real time at 20 kHz);
 3. real-time runs at 20 kHz, the recorder variants alternating (writer thread with
    1000-message chunks / inline 100-message chunks, the default): share of overruns,
@@ -28,13 +28,13 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from exec_support import bench, paper_design  # type: ignore[import-not-found]  # noqa: E402
 
-import hil.executive as hx  # noqa: E402
-from drivers import registry  # noqa: E402
-from hil.controllers import make_controller  # noqa: E402
-from hil.executive import SWITCH_INTERVAL_S, run  # noqa: E402
-from hil.experiments import make  # noqa: E402
-from hil.logread import read_run  # noqa: E402
-from hil.recorder import Recorder, read_messages  # noqa: E402
+import hil.loop.executive as hx  # noqa: E402
+from hil.log.reader import read_run  # noqa: E402
+from hil.log.recorder import Recorder, read_messages  # noqa: E402
+from hil.loop import boxes  # noqa: E402
+from hil.loop.controllers import make_controller  # noqa: E402
+from hil.loop.executive import SWITCH_INTERVAL_S, run  # noqa: E402
+from hil.loop.experiments import make  # noqa: E402
 
 N = 100_000
 
@@ -42,7 +42,7 @@ N = 100_000
 def parts(tmp: Path) -> None:
     b = bench(tmp, "parts")
     d = paper_design()
-    with registry.open_box(b) as box:
+    with boxes.open_box(b) as box:
         for k in range(2000):
             box.cycle(k, 3.0, 0.01)
         t = time.perf_counter()

@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 from mcap.reader import make_reader
 
-from hil import loopschema, metrics
-from hil.logread import read_run
-from hil.recorder import Recorder
+from hil.log import schema as loopschema
+from hil.log.reader import read_run
+from hil.log.recorder import Recorder
+from hil.review import metrics
 
 TS_NS = 50_000
 

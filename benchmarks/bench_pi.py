@@ -15,12 +15,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from hil.bench import load_bench
 from hil.cli import main
-from hil.designfile import load_design
-from hil.locus import best_in_region, continuous_model, margin_region
-from hil.predict_ct import predict_continuous
-from hil.predict_dt import BenchTiming, predict_discrete
+from hil.design.designfile import load_design
+from hil.design.locus import best_in_region, continuous_model, margin_region
+from hil.design.predict_ct import predict_continuous
+from hil.design.predict_dt import predict_discrete
+from hil.loop.bench import load_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,7 +47,7 @@ def bench() -> None:
         design = Path(tmp) / "d.yaml"
         shutil.copy(ROOT / "designs/paper-pi-dpf.yaml", design)
         d = load_design(design)
-        timing = BenchTiming.from_bench(load_bench(ROOT / "benches/emulated.yaml"))
+        timing = load_bench(ROOT / "benches/emulated.yaml").timing()
         p, g, tau = d.plant, d.g, d.tau_s
         rows = [
             ("pi (given point 0.3, 2800)",

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import ClassVar
 
-from hil.errors import BoxError
+from drivers.errors import BoxError
 
 log = logging.getLogger(__name__)
 

@@ -11,9 +11,12 @@ The driver opens the bus with the bench's keyword arguments, starts the node
 sample answering an older sequence number is *late*, a cycle without a sample
 within ``timeout_s`` is *lost*, a frame that fails to decode is *bad*.
 
-For the in-process emulator the driver takes a *peer*: an object it steps in
-the caller's thread (``peer.service()``) right before it looks for a frame,
-so a lockstep cycle needs no thread switch.
+The driver knows nothing of what is at the far end of the bus. Whoever
+composes a bench (:mod:`hil.loop.boxes`) may hand it a *peer*: an object it
+steps in the caller's thread (``peer.service()``) right before it looks for a
+frame (the in-process emulator, so that a lockstep cycle needs no thread
+switch), and a *companion*: a context manager entered before the bus opens
+and left after it closes (an emulator process).
 """
 
 from __future__ import annotations
@@ -28,10 +31,10 @@ import can
 
 from drivers import codec
 from drivers.base import Box, BoxInfo, Health, Sample
+from drivers.bus import open_bus
 from drivers.config import BoxConfig
+from drivers.errors import BoxError, LinkError
 from drivers.vbus import FastVirtualBus
-from hil.bench import Bench
-from hil.errors import BoxError, LinkError
 
 log = logging.getLogger(__name__)
 
@@ -52,20 +55,6 @@ class Peer(Protocol):
 
     def close(self) -> None:
         """Leave the bus."""
-
-
-def open_bus(cfg: BoxConfig, filters: list[dict[str, Any]] | None) -> can.BusABC:
-    """Open the python-can bus the bench names; failures are a :class:`LinkError`."""
-    kwargs = cfg.bus_kwargs()
-    where = f"{cfg.source}: box.can: cannot open interface {cfg.can.interface!r} " \
-            f"channel {cfg.can.channel!r}"
-    try:
-        if cfg.can.interface == "virtual":
-            kwargs.pop("interface")
-            return FastVirtualBus(can_filters=filters, **kwargs)
-        return can.Bus(can_filters=filters, **kwargs)
-    except (can.CanError, OSError, ImportError, ValueError, TypeError, NotImplementedError) as exc:
-        raise LinkError(f"{where}: {type(exc).__name__}: {exc}") from None
 
 
 class CanBox(Box):
@@ -346,29 +335,3 @@ class CanBox(Box):
         alive = last is not None and time.monotonic_ns() - last <= self._hb_timeout_ns
         return Health(alive=alive, last_heartbeat_ns=last, sent=self.sent, received=self.received,
                       late=self.late, lost=self.lost, bad=self.bad)
-
-
-def from_bench(bench: Bench) -> Box:
-    """The registry factory of backend ``can``.
-
-    ``emulator.run: inprocess``: the emulator node joins the same virtual bus and
-    is stepped in the caller's thread. ``emulator.run: process``: the box starts
-    ``hil emulator --bench FILE`` as a child for its lifetime (udp_multicast or
-    socketcan). No ``emulator:``: a real box.
-    """
-    from drivers.config import box_config
-
-    cfg = box_config(bench)
-    peer: Peer | None = None
-    companion: AbstractContextManager[object] | None = None
-    run = bench.emulator.get("run", "inprocess") if bench.emulator is not None else None
-    if run == "inprocess":
-        from drivers.emulator.node import node_for_bench
-
-        peer = node_for_bench(bench, cfg)
-    elif run == "process":
-        from drivers.emulator.process import EmulatorProcess, check_process_bus
-
-        check_process_bus(cfg)
-        companion = EmulatorProcess(bench.source)
-    return CanBox(cfg, bench.limits.safe_v, peer=peer, companion=companion)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from hil.errors import BoxError
+from drivers.errors import BoxError
 
 if TYPE_CHECKING:
     from drivers.config import BoxConfig

@@ -4,6 +4,11 @@ Every error the bench raises on bad input derives from :class:`HilError` and
 from the builtin that fits it, so callers may catch either. The message names
 the file, the key or the frame, and what was expected. The CLI turns a
 :class:`HilError` into one line on stderr and its :attr:`HilError.exit_code`.
+
+The box and the link are the drivers' (:mod:`drivers.errors`: ``BoxError``,
+``LinkError``, exit code 3): the drivers package stands alone and imports
+nothing of :mod:`hil`, so those errors are not ``HilError`` subclasses; the CLI
+treats both families alike.
 """
 
 from __future__ import annotations
@@ -30,18 +35,6 @@ class DesignError(HilError, ValueError):
 
 class BenchError(ConfigError):
     """A bench file is malformed or names something unknown."""
-
-
-class LinkError(HilError, RuntimeError):
-    """The CAN link cannot be opened, or cannot carry the chosen loop rate."""
-
-    exit_code = 3
-
-
-class BoxError(HilError, RuntimeError):
-    """The ADC/DAC box misbehaves: unreachable, bad frame, lost heartbeat."""
-
-    exit_code = 3
 
 
 class LogError(HilError, ValueError):

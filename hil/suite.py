@@ -12,7 +12,7 @@ design module), runs on the bench
 * on the loaded stage: bandwidth (PI+DPF, open loop), step and 100 Hz triangle (PI+DPF),
 
 records every run under one directory of ``logs/`` and writes the report
-(:mod:`hil.report`) from those logs alone. ``quick`` shortens the runs (fewer
+(:mod:`hil.review.report`) from those logs alone. ``quick`` shortens the runs (fewer
 periods, shorter noise) for tests; the figures are then coarser.
 """
 
@@ -26,12 +26,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hil import experiments, paper_values
-from hil.bench import Bench, load_bench
-from hil.designfile import Design, load_design
+from hil import paper_values
+from hil.design.designfile import Design, load_design
+from hil.design.plant import load_plant
 from hil.errors import ConfigError
-from hil.plant import load_plant
-from hil.report import ReportFiles, review, write_report
+from hil.loop import experiments
+from hil.loop.bench import Bench, load_bench
+from hil.review.report import ReportFiles, review, write_report
 
 TRIANGLE_HZ = (1.0, 10.0, 50.0, 100.0, 150.0, 200.0, 250.0)
 HYSTERESIS_HZ = (1.0, 100.0)
@@ -90,7 +91,7 @@ REPO_DESIGNS = Path(__file__).resolve().parents[1] / "designs"
 
 def _paper_design(kind: str, design_dir: Path, bench: Bench) -> tuple[Design, str]:
     """The paper's design from the paper's gains, predicted by the design module."""
-    from hil.predict_dt import BenchTiming, loop_predictions
+    from hil.design.predict_dt import loop_predictions
 
     plant_file = design_dir / "stage-paper.yaml"
     if not plant_file.exists():
@@ -103,7 +104,7 @@ def _paper_design(kind: str, design_dir: Path, bench: Bench) -> tuple[Design, st
     if g:
         sections["dpf"] = {"tau_s": tau, "g": g}
     sections["predictions"] = loop_predictions(plant, g, tau, kp, ki,
-                                               BenchTiming.from_bench(bench), bench.source)
+                                               bench.timing(), bench.source)
     return (Design(plant=plant, sections=sections, source=f"<paper {kind} gains>"),
             f"{kind}: the paper's gains on {plant_file} (design file missing)")
 
@@ -148,7 +149,7 @@ def run_suite(bench_path: Path, loaded_bench_path: Path, design_dir: Path, out: 
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
     logs = logs_root / f"suite-{stamp}{'-quick' if quick else ''}"
     logs.mkdir(parents=True, exist_ok=True)
-    from hil import executive
+    from hil.loop import executive
 
     res = SuiteResult()
     todo = jobs(quick)

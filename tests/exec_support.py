@@ -7,9 +7,9 @@ from typing import Any
 
 import yaml
 
-from hil.bench import Bench, load_bench
-from hil.designfile import Design
-from hil.plant import load_plant
+from hil.design.designfile import Design
+from hil.design.plant import load_plant
+from hil.loop.bench import Bench, load_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANT = ROOT / "designs" / "stage-paper.yaml"

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from hil import loopschema
+from hil.log import schema as loopschema
 
 UM_PER_V = 1.0 / 0.148
 TIMING_SCHEMA_TEXT = (

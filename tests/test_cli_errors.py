@@ -184,8 +184,8 @@ def test_damaged_fixture_is_an_mcap_error_without_the_fix(files: F) -> None:
 def test_a_named_subcommand_loads_only_its_own_module() -> None:
     # `hil link` must not pay for scipy, matplotlib and the whole design module
     code = ("import sys; from hil.cli import build_parser; build_parser('link'); "
-            "print(sorted(m for m in ('hil.executive', 'hil.report', 'hil.placement', "
-            "'hil.cli.run', 'hil.cli.link') if m in sys.modules))")
+            "print(sorted(m for m in ('hil.loop.executive', 'hil.review.report', "
+            "'hil.design.placement', 'hil.cli.run', 'hil.cli.link') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "['hil.cli.link']"

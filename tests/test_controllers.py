@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from hil.controllers import DPF, PIDPF, OpenLoop, make_controller
-from hil.designfile import Design
+from hil.design.designfile import Design
+from hil.design.fracdelay import delay_taps
+from hil.design.plant import load_plant
 from hil.errors import ConfigError
-from hil.fracdelay import delay_taps
-from hil.plant import load_plant
+from hil.loop.controllers import DPF, PIDPF, OpenLoop, make_controller
 
 TS = 5e-5
 

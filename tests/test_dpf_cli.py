@@ -9,7 +9,7 @@ import pytest
 
 from hil import __version__
 from hil.cli import main
-from hil.designfile import load_design
+from hil.design.designfile import load_design
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANT = str(ROOT / "designs/stage-paper.yaml")

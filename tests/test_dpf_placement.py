@@ -1,7 +1,7 @@
 """DPF pole placement: the paper's target, other plants, unreachable targets.
 
 The placed (tau, g) is checked with the independent Chebyshev-collocation
-reference (hil.spectral) and with eq. (3) evaluated from the transfer function.
+reference (hil.design.spectral) and with eq. (3) evaluated from the transfer function.
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil import spectral
-from hil.dde import dpf_dde
+from hil.design import spectral
+from hil.design.dde import dpf_dde
+from hil.design.placement import eq13_objective, place_dpf
+from hil.design.plant import Plant, load_plant
 from hil.errors import DesignError
-from hil.placement import eq13_objective, place_dpf
-from hil.plant import Plant, load_plant
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = -3000 + 9769.9j

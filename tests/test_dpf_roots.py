@@ -1,7 +1,7 @@
 """DDE, GRKM and rightmost roots, checked against independent references.
 
 References: the Chebyshev collocation of the infinitesimal generator
-(:mod:`hil.spectral`, no GRKM, no Newton), the scalar characteristic equation
+(:mod:`hil.design.spectral`, no GRKM, no Newton), the scalar characteristic equation
 ``1 - g G(s) (1 - e^{-s tau})`` evaluated from the plant's polynomials, and
 numpy's polynomial roots for the delay-free case.
 """
@@ -13,17 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil import grkm, spectral
-from hil.dde import dpf_dde
-from hil.errors import DesignError
-from hil.plant import Plant, load_plant
-from hil.roots import (
+from hil.design import grkm, spectral
+from hil.design.dde import dpf_dde
+from hil.design.plant import Plant, load_plant
+from hil.design.roots import (
     char_derivative,
     char_function,
     dpf_rightmost,
     newton_refine,
     rightmost_roots,
 )
+from hil.errors import DesignError
 
 ROOT = Path(__file__).resolve().parents[1]
 TAU, G = 2.1721e-4, 0.3292

@@ -10,8 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers import codec
-from drivers.config import box_config_from_mapping
-from hil.errors import BoxError
+from drivers.errors import BoxError
+from hil.loop.boxconfig import box_config_from_mapping
 
 DB: Any = cantools.database.load_file(str(codec.DBC_PATH))
 NODE = 1

@@ -9,11 +9,11 @@ from typing import Any
 import pytest
 from drivers_support import ROOT, bench_file, free_udp_port
 
-import drivers
-from drivers.config import box_config, box_config_from_mapping
-from drivers.registry import backends
-from hil.bench import load_bench
-from hil.errors import BenchError, BoxError, LinkError
+from drivers.errors import BoxError, LinkError
+from hil.errors import BenchError
+from hil.loop.bench import load_bench
+from hil.loop.boxconfig import box_config, box_config_from_mapping
+from hil.loop.boxes import backends, open_box
 
 GOOD: dict[str, Any] = {"can": {"interface": "virtual", "channel": "x"}}
 
@@ -83,14 +83,14 @@ def test_stands_for_only_on_simulated_buses() -> None:
 
 
 def test_registry_knows_can_through_its_entry_point() -> None:
-    assert backends()["can"] == "drivers.canbox:from_bench"
+    assert backends()["can"] == "hil.loop.boxes:can_box"
 
 
 def test_unreachable_box_no_heartbeat(tmp_path: Path) -> None:
     path = bench_file(tmp_path, emulator=None,
                       box={"heartbeat_timeout_s": 0.3, "heartbeat_period_s": 0.1,
                            "can": {"channel": f"nobody-{tmp_path.name}"}})
-    box = drivers.open_box(load_bench(path))
+    box = open_box(load_bench(path))
     t0 = time.monotonic()
     with pytest.raises(BoxError, match=r"box node 1 on virtual:nobody-.*: no heartbeat "
                                        r"\(COB-ID 0x701\) within heartbeat_timeout_s = 0\.3 s"):
@@ -104,7 +104,7 @@ def test_unreachable_box_on_udp(tmp_path: Path) -> None:
                            "can": {"interface": "udp_multicast", "channel": "239.74.163.2",
                                    "options": {"port": free_udp_port()}}})
     with pytest.raises(BoxError, match=r"on udp_multicast:239\.74\.163\.2: no heartbeat"), \
-            drivers.open_box(load_bench(path)):
+            open_box(load_bench(path)):
         pass
 
 
@@ -112,7 +112,7 @@ def test_emulator_process_needs_a_bus_between_processes(tmp_path: Path) -> None:
     path = bench_file(tmp_path, emulator={"run": "process"})
     with pytest.raises(LinkError, match=r"key 'box\.can\.interface': expected a bus between "
                                         r"processes \(udp_multicast or socketcan\)"):
-        drivers.open_box(load_bench(path))
+        open_box(load_bench(path))
 
 
 def test_missing_interface_driver_is_a_link_error(tmp_path: Path) -> None:
@@ -120,14 +120,14 @@ def test_missing_interface_driver_is_a_link_error(tmp_path: Path) -> None:
                       box={"can": {"interface": "socketcan", "channel": "vcan-none-here",
                                    "bitrate_bps": 1000000}})
     with pytest.raises(LinkError, match=r"box\.can: cannot open interface 'socketcan' channel "
-                                        r"'vcan-none-here'"), drivers.open_box(load_bench(path)):
+                                        r"'vcan-none-here'"), open_box(load_bench(path)):
         pass
 
 
 def test_sample_timeout_is_lost_not_a_hang(tmp_path: Path) -> None:
     # the emulator in-process, but its node stopped answering (NMT stop)
     path = bench_file(tmp_path, box={"can": {"channel": f"stop-{tmp_path.name}"}})
-    with drivers.open_box(load_bench(path)) as box:
+    with open_box(load_bench(path)) as box:
         assert box.cycle(0, 1.0, 0.01) is not None
         box.peer.state = 4              # type: ignore[attr-defined]  # stopped: no PDOs
         t0 = time.monotonic()
@@ -135,7 +135,7 @@ def test_sample_timeout_is_lost_not_a_hang(tmp_path: Path) -> None:
         assert time.monotonic() - t0 < 0.05
         assert box.health().lost == 1
     with pytest.raises(BoxError, match=r"timeout must be >= 0"), \
-            drivers.open_box(load_bench(path)) as box:
+            open_box(load_bench(path)) as box:
         box.read(0, -1.0)
 
 
@@ -161,7 +161,7 @@ def test_cli_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
 def test_a_bus_that_fails_mid_run_is_a_link_error(tmp_path: Path) -> None:
     path = bench_file(tmp_path, box={"can": {"channel": f"fail-{tmp_path.name}"}})
-    box = drivers.open_box(load_bench(path))
+    box = open_box(load_bench(path))
     with box:
         assert box.cycle(0, 1.0, 0.01) is not None
         box._bus.shutdown()           # type: ignore[attr-defined]  # the adapter is unplugged

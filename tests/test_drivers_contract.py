@@ -17,12 +17,12 @@ import can
 import pytest
 from drivers_support import PLANT, bench_file, free_udp_port, has_vcan0, udp_changes
 
-import drivers
 from drivers import codec
 from drivers.base import Box
-from hil.bench import load_bench
+from hil.design.plant import load_plant
 from hil.errors import BenchError
-from hil.plant import load_plant
+from hil.loop.bench import load_bench
+from hil.loop.boxes import open_box
 
 G0 = load_plant(PLANT).dc_gain()
 
@@ -74,7 +74,7 @@ def test_box_contract(backend: str, cycle: str, tmp_path: Path) -> None:
     notifier = can.Notifier(sniffer, [reader], timeout=0.05)   # reads in its own thread
     frames_per_cycle = 2 if cycle == "canopen" else 1
     try:
-        box: Box = drivers.open_box(bench)
+        box: Box = open_box(bench)
         with box:
             # configured: ranges, heartbeat seen, node operational
             info = box.info
@@ -144,7 +144,7 @@ def box_timeout(bench: Any) -> float:
 def test_open_box_names_unknown_backend(tmp_path: Path) -> None:
     bench = load_bench(bench_file(tmp_path, box={"backend": "nosuchbox"}))
     with pytest.raises(BenchError, match=r"key 'box.backend': expected one of 'can', got 'nosu"):
-        drivers.open_box(bench)
+        open_box(bench)
 
 
 def test_can_fd_frames_with_bit_rate_switching(tmp_path: Path) -> None:
@@ -156,7 +156,7 @@ def test_can_fd_frames_with_bit_rate_switching(tmp_path: Path) -> None:
                                 "data_bitrate_bps": 5000000}}}))
     sniffer = can.Bus(interface="virtual", channel=ch)
     try:
-        with drivers.open_box(bench) as box:
+        with open_box(bench) as box:
             t0 = time.perf_counter()
             for k in range(100):
                 s = box.cycle(k, 2.0, 0.1)

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from drivers_support import bench_file
 
-import drivers
 from drivers import codec
 from drivers.base import Box, Health
-from hil.bench import load_bench
+from hil.loop.bench import load_bench
+from hil.loop.boxes import open_box
 
 N = 1000
 RATE = 0.1
@@ -23,7 +23,7 @@ def _box(tmp: Path, faults: dict[str, Any], **box: Any) -> Box:
     path = bench_file(tmp, emulator={"ideal": True, "faults": {"enabled": True, "seed": 7,
                                                                 **faults}},
                       box={"can": {"channel": f"faults-{tmp.name}"}, **box})
-    return drivers.open_box(load_bench(path))
+    return open_box(load_bench(path))
 
 
 def _run(box: Box, n: int = N, volts: float = 3.0) -> tuple[list[Any], Health]:
@@ -123,7 +123,7 @@ def test_knobs_of_disabled_faults_do_nothing(tmp_path: Path) -> None:
         "heartbeat_stop_at_cycle": 5}},
         box={"can": {"channel": f"faults-{tmp_path.name}"}, "heartbeat_timeout_s": 0.2,
              "heartbeat_period_s": 0.02})
-    with drivers.open_box(load_bench(path)) as box:
+    with open_box(load_bench(path)) as box:
         t_end = time.monotonic() + 0.5
         k = 0
         while time.monotonic() < t_end:
@@ -147,7 +147,7 @@ def test_frozen_sensor_is_flagged_and_constant(tmp_path: Path) -> None:
 def test_canopen_stale_command_flag(tmp_path: Path) -> None:
     path = bench_file(tmp_path, emulator={"ideal": True},
                       box={"cycle": "canopen", "can": {"channel": f"stale-{tmp_path.name}"}})
-    with drivers.open_box(load_bench(path)) as box:
+    with open_box(load_bench(path)) as box:
         box.write(1, 1.0)
         box.sync(1)
         fresh = box.read(1, 0.01)
@@ -161,7 +161,7 @@ def test_standing_for_a_1mbit_link_adds_its_wire_time(tmp_path: Path) -> None:
     path = bench_file(tmp_path, base="emulated-can1m.yaml", emulator={"ideal": True},
                       box={"can": {"channel": f"wire-{tmp_path.name}"}})
     bench = load_bench(path)
-    with drivers.open_box(bench) as box:
+    with open_box(bench) as box:
         box.cycle(0, 1.0, 0.1)
         n = 200
         t0 = time.perf_counter()
@@ -179,7 +179,7 @@ def test_link_delay_samples_shift_the_response(tmp_path: Path) -> None:
         path = bench_file(d, emulator={"ideal": True},
                           box={"link": {"delay_samples": delay},
                                "can": {"channel": f"delay{delay}-{tmp_path.name}"}})
-        with drivers.open_box(load_bench(path)) as box:
+        with open_box(load_bench(path)) as box:
             out = []
             for k in range(40):
                 s = box.cycle(k, 0.0 if k < 5 else 4.0, 0.01)

@@ -17,9 +17,9 @@ import pytest
 import scipy.signal as sig
 from drivers_support import PLANT, bench_file
 
-import drivers
-from hil.bench import load_bench
-from hil.plant import load_plant
+from hil.design.plant import load_plant
+from hil.loop.bench import load_bench
+from hil.loop.boxes import open_box
 
 
 def _reference(f_hz: np.ndarray, ts_s: float, delay: int) -> np.ndarray:
@@ -45,7 +45,7 @@ def _measure(bench_path: Path, periods: int = 2) -> tuple[np.ndarray, np.ndarray
     u = np.tile(u_period, periods + 1)
     y = np.empty(u.size)
     applied = np.empty(u.size)
-    with drivers.open_box(bench) as box:
+    with open_box(bench) as box:
         info = box.info
         prev = info.dac_code(4.0)
         for i in range(u.size):

@@ -20,8 +20,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers import linkbudget as lb
-from drivers.config import PhysicalLink, box_config
-from hil.bench import load_bench
+from drivers.config import PhysicalLink
+from hil.loop.bench import load_bench
+from hil.loop.boxconfig import box_config
 
 
 # ---------------------------------------------------------------- classic, bit by bit

@@ -7,9 +7,9 @@ from typing import Any
 
 import pytest
 
-from drivers.emulator import emulator_config, emulator_config_from_bench
-from hil.bench import load_bench
 from hil.errors import BenchError, ConfigError
+from hil.loop.bench import load_bench
+from hil.loop.emulatorconfig import emulator_config, emulator_config_from_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from drivers.emulator import EmulatorConfig, StageModel, StageStatus, emulator_config
+from drivers.emulator import EmulatorConfig, StageModel, StageStatus
+from hil.loop.emulatorconfig import emulator_config
 
 ROOT = Path(__file__).resolve().parents[1]
 TS = 5.0e-5

@@ -8,13 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.emulator import (
-    EmulatorConfig,
-    HysteresisConfig,
-    StageModel,
-    emulator_config,
-    emulator_config_from_bench,
-)
+from drivers.emulator import EmulatorConfig, HysteresisConfig, StageModel
 from drivers.emulator.calibration import (
     closed_loop_triangle,
     hysteresis_width,
@@ -23,8 +17,9 @@ from drivers.emulator.calibration import (
 )
 from drivers.emulator.config import DEFAULT_PI
 from drivers.emulator.hysteresis import BoucWen, BoucWenParams, PrandtlIshlinskii
-from hil.bench import load_bench
-from hil.controllers import OpenLoop
+from hil.loop.bench import load_bench
+from hil.loop.controllers import OpenLoop
+from hil.loop.emulatorconfig import emulator_config, emulator_config_from_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 TS = 5.0e-5

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from drivers.emulator import StageModel, emulator_config, emulator_config_from_bench
-from hil.bench import load_bench
-from hil.plant import Plant, save_plant
+from drivers.emulator import StageModel
+from hil.design.plant import Plant, save_plant
+from hil.loop.bench import load_bench
+from hil.loop.emulatorconfig import emulator_config, emulator_config_from_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 TS = 5.0e-5

@@ -12,7 +12,7 @@ from exec_support import ROOT, paper_design
 
 from hil.cli import main as hil_main
 from hil.errors import ConfigError
-from hil.experiments import make
+from hil.loop.experiments import make
 
 HIL = str(Path(sys.executable).parent / "hil")
 

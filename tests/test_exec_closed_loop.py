@@ -1,5 +1,5 @@
 """The emulated closed loop (nonlinearities and noise off) against the design module's
-discrete prediction (hil.predict_dt): white-noise bandwidth and step rise time within 2 %."""
+discrete prediction (hil.design.predict_dt): white-noise bandwidth and step rise time within 2 %."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import pytest
 from exec_support import bench, paper_design
 from scipy import signal
 
-from hil.bench import Bench
-from hil.executive import run
-from hil.experiments import make
-from hil.logread import read_run
-from hil.predict_ct import step_metrics
-from hil.predict_dt import BenchTiming, predict_discrete
+from hil.design.predict_ct import step_metrics
+from hil.design.predict_dt import predict_discrete
+from hil.log.reader import read_run
+from hil.loop.bench import Bench
+from hil.loop.executive import run
+from hil.loop.experiments import make
 
 CASES = [("pi+dpf", 0.3, 2800.0), ("pi", 0.3, 1500.0)]
 
@@ -24,7 +24,7 @@ CASES = [("pi+dpf", 0.3, 2800.0), ("pi", 0.3, 1500.0)]
 def _prediction(b: Bench, ctrl: str, kp: float, ki: float) -> dict[str, Any]:
     d = paper_design(kp=kp, ki=ki)
     g, tau = (d.g, d.tau_s) if ctrl == "pi+dpf" else (0.0, 0.0)
-    return predict_discrete(d.plant, g, tau, kp, ki, BenchTiming.from_bench(b))
+    return predict_discrete(d.plant, g, tau, kp, ki, b.timing())
 
 
 @pytest.mark.parametrize(("ctrl", "kp", "ki"), CASES)

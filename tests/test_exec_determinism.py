@@ -10,9 +10,9 @@ import pytest
 from exec_support import bench, paper_design
 from mcap.reader import make_reader
 
-from hil.executive import run
-from hil.experiments import make
-from hil.loopschema import LOOP_SCHEMA_NAME, TIMING_TOPIC, unpack_loop
+from hil.log.schema import LOOP_SCHEMA_NAME, TIMING_TOPIC, unpack_loop
+from hil.loop.executive import run
+from hil.loop.experiments import make
 
 
 def _read(path: Path) -> tuple[bytes, dict, list, list]:

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 from exec_support import bench, paper_design
 
-from hil.executive import HEALTH_EVERY, PROGRESS_EVERY, run
-from hil.experiments import make
+from hil.loop.executive import HEALTH_EVERY, PROGRESS_EVERY, run
+from hil.loop.experiments import make
 
 
 def test_progress_is_reported_every_progress_every_steps(tmp_path: Path) -> None:

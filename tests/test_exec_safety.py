@@ -14,15 +14,16 @@ import pytest
 from exec_support import ROOT, bench, bench_file, paper_design
 from mcap.reader import make_reader
 
-from hil.bench import Limits
+from drivers.errors import LinkError
 from hil.cli import main as hil_main
-from hil.errors import BenchError, LinkError
-from hil.executive import run
-from hil.experiments import make
-from hil.logread import read_run
-from hil.loopschema import LoopFlags
-from hil.recorder import _LOOP_REC
-from hil.safety import FROZEN_STEPS, Limiter, SampleGuard, StopReason, stop_ramp
+from hil.errors import BenchError
+from hil.log.reader import read_run
+from hil.log.recorder import _LOOP_REC
+from hil.log.schema import LoopFlags
+from hil.loop.bench import Limits
+from hil.loop.executive import run
+from hil.loop.experiments import make
+from hil.loop.safety import FROZEN_STEPS, Limiter, SampleGuard, StopReason, stop_ramp
 
 
 def _check_stopped(path: Path, reason: str, code: int) -> None:
@@ -160,7 +161,7 @@ def test_realtime_bench_keys_checked(tmp_path: Path) -> None:
 
 
 def test_realtime_timer_slack_set_and_restored(tmp_path: Path) -> None:
-    import hil.executive as ex
+    import hil.loop.executive as ex
     before = ex._timer_slack(None)
     if before is None:
         pytest.skip("no prctl timer slack here")

@@ -7,10 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil import loopschema, yamlio
+from hil import yamlio
+from hil.design.fracdelay import delay_taps
+from hil.design.plant import load_plant
 from hil.errors import PlantError
-from hil.fracdelay import delay_taps
-from hil.plant import load_plant
+from hil.log import schema as loopschema
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,7 +32,7 @@ def test_paper_plant_poles_and_gain() -> None:
 
 
 def test_plant_roundtrip(tmp_path: Path) -> None:
-    from hil.plant import save_plant
+    from hil.design.plant import save_plant
 
     p = load_plant(ROOT / "designs/stage-paper.yaml")
     save_plant(p, tmp_path / "p.yaml")

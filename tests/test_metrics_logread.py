@@ -10,9 +10,9 @@ from logfixtures import triangle, write_run
 from mcap.reader import make_reader
 from mcap.writer import CompressionType
 
-from hil import loopschema
 from hil.errors import LogError
-from hil.logread import read_run, ros2msg_dtype
+from hil.log import schema as loopschema
+from hil.log.reader import read_run, ros2msg_dtype
 
 N = 6000
 

@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 import yaml
 
-from hil import experiments
-from hil.bench import load_bench
-from hil.designfile import load_design
-from hil.executive import run as execute
-from hil.logread import read_run
-from hil.metrics import run_metrics
+from hil.design.designfile import load_design
+from hil.log.reader import read_run
+from hil.loop import experiments
+from hil.loop.bench import load_bench
+from hil.loop.executive import run as execute
+from hil.review.metrics import run_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 HIL = [str(Path(sys.executable).with_name("hil"))]

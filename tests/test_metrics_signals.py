@@ -11,8 +11,8 @@ from logfixtures import triangle, write_run
 from scipy import signal
 
 from hil.errors import LogError
-from hil.logread import read_run
-from hil.metrics import (
+from hil.log.reader import read_run
+from hil.review.metrics import (
     best_shift,
     h1_estimate,
     hysteresis_width,
@@ -187,7 +187,7 @@ def test_fractional_period_uses_the_logged_reference(tmp_path: Path) -> None:
 
 def test_periodic_and_direct_searches_agree() -> None:
     """The two implementations of eq. (28) on the same lagged, distorted signal."""
-    from hil.metrics import best_shift_direct
+    from hil.review.metrics import best_shift_direct
 
     p = 400
     rng = np.random.default_rng(11)

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil import locus, predict_dt
 from hil.cli import main
-from hil.designfile import load_design
-from hil.plant import load_plant
-from hil.predict_ct import PREDICTION_KEYS
+from hil.design import locus, predict_dt
+from hil.design.designfile import load_design
+from hil.design.plant import load_plant
+from hil.design.predict_ct import PREDICTION_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from hil import locus
+from hil.design import locus
+from hil.design.plant import Plant, load_plant
+from hil.design.predict_dt import BenchTiming, discrete_model
 from hil.errors import DesignError
-from hil.plant import Plant, load_plant
-from hil.predict_dt import BenchTiming, discrete_model
 
 ROOT = Path(__file__).resolve().parents[1]
 G_PAPER, TAU_PAPER = 0.3292, 2.1721e-4

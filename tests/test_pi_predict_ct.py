@@ -14,8 +14,8 @@ import control
 import numpy as np
 import pytest
 
-from hil import predict_ct
-from hil.plant import Plant, load_plant
+from hil.design import predict_ct
+from hil.design.plant import Plant, load_plant
 
 ROOT = Path(__file__).resolve().parents[1]
 G_PAPER, TAU_PAPER = 0.3292, 2.1721e-4

@@ -17,13 +17,13 @@ import control
 import numpy as np
 import pytest
 
-from hil import predict_dt
-from hil.bench import load_bench
+from hil.design import predict_dt
+from hil.design.fracdelay import delay_taps
+from hil.design.locus import loop_margins
+from hil.design.plant import Plant, load_plant
+from hil.design.predict_dt import BenchTiming
 from hil.errors import DesignError
-from hil.fracdelay import delay_taps
-from hil.locus import loop_margins
-from hil.plant import Plant, load_plant
-from hil.predict_dt import BenchTiming
+from hil.loop.bench import load_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 G_PAPER, TAU_PAPER = 0.3292, 2.1721e-4
@@ -138,7 +138,7 @@ def test_eigenvalues_match_impulse_response_decay(plant: Plant, kp: float, ki: f
 
 
 def test_discrete_predictions_of_the_paper_gains(plant: Plant) -> None:
-    timing = BenchTiming.from_bench(load_bench(ROOT / "benches/emulated.yaml"))
+    timing = load_bench(ROOT / "benches/emulated.yaml").timing()
     d = predict_dt.predict_discrete(plant, G_PAPER, TAU_PAPER, 0.3, 2800.0, timing)
     assert d["stable"] and d["spectral_abscissa"] < 0
     # the sampled loop has less phase margin than the continuous one (1.5 samples of lag)
@@ -156,7 +156,7 @@ def test_link_delay_from_bench(tmp_path: Path) -> None:
     bench = load_bench(ROOT / "benches/emulated.yaml")
     box = dict(bench.box)
     box["link"] = {**box.get("link", {}), "delay_samples": 2}
-    assert BenchTiming.from_bench(replace(bench, box=box)).link_delay_samples == 2
+    assert replace(bench, box=box).timing().link_delay_samples == 2
     box["link"] = {"delay_samples": -1}
     with pytest.raises(DesignError, match=r"box\.link\.delay_samples"):
-        BenchTiming.from_bench(replace(bench, box=box))
+        replace(bench, box=box).timing()

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil import variants
+from hil.design import variants
+from hil.design.plant import Plant, load_plant
+from hil.design.predict_dt import BenchTiming, closed_loop
 from hil.errors import DesignError
-from hil.plant import Plant, load_plant
-from hil.predict_dt import BenchTiming, closed_loop
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from hil.cli import main
+from hil.design.plant import load_plant
 from hil.errors import PlantError
-from hil.plant import load_plant
 
 ROOT = Path(__file__).resolve().parents[1]
 HIL = ROOT / ".venv" / "bin" / "hil"

@@ -17,9 +17,9 @@ from exec_support import ROOT, paper_design
 from mcap.reader import NonSeekingReader, make_reader
 
 from hil.errors import LogError
-from hil.logread import read_run
-from hil.loopschema import pack_loop, pack_timing, unpack_loop, unpack_timing
-from hil.recorder import INFO, Recorder, read_messages
+from hil.log.reader import read_run
+from hil.log.recorder import INFO, Recorder, read_messages
+from hil.log.schema import pack_loop, pack_timing, unpack_loop, unpack_timing
 
 T0 = 1_765_000_000_000_000_000
 

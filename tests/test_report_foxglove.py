@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from hil import loopschema
-from hil.logread import ros2msg_dtype
+from hil.log import schema as loopschema
+from hil.log.reader import ros2msg_dtype
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from hil.cli import main
-from hil.report import review, summarise
+from hil.review.report import review, summarise
 from hil.suite import jobs, run_suite
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,7 +72,7 @@ def test_figures_have_the_paper_shape(suite: tuple[Path, Path, list[Path]]) -> N
 
 
 def test_missing_design_files_are_designed_from_the_paper(tmp_path: Path) -> None:
-    from hil.bench import load_bench
+    from hil.loop.bench import load_bench
     from hil.suite import load_designs
 
     bench = load_bench(ROOT / "benches/emulated.yaml")

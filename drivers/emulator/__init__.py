@@ -1,7 +1,6 @@
 """The stage emulator's physics: plant integrated exactly at Ts, input hysteresis, noise,
-converters and amplifier limits, clocked by SYNC (:class:`StageModel`).
-
-The CAN node that speaks the box protocol around it belongs to the drivers package.
+converters and amplifier limits, clocked by SYNC (:class:`StageModel`), and the CAN node
+that speaks the box protocol around it (:mod:`drivers.emulator.node`).
 """
 
 from drivers.emulator.config import (
@@ -11,8 +10,7 @@ from drivers.emulator.config import (
     FaultConfig,
     HysteresisConfig,
     NoiseConfig,
-    emulator_config,
-    emulator_config_from_bench,
+    PlantModel,
 )
 from drivers.emulator.stage import StageModel, StageStatus
 
@@ -23,8 +21,7 @@ __all__ = [
     "FaultConfig",
     "HysteresisConfig",
     "NoiseConfig",
+    "PlantModel",
     "StageModel",
     "StageStatus",
-    "emulator_config",
-    "emulator_config_from_bench",
 ]

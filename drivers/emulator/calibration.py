@@ -70,7 +70,7 @@ def open_loop_triangle(
 
 
 class StepController(Protocol):
-    """A loop controller: ``step(r, y) -> (u_pi, u_dpf, u, held)``, volts (hil.controllers)."""
+    """A loop controller: ``step(r, y) -> (u_pi, u_dpf, u, held)``, volts (hil.loop.controllers)."""
 
     def step(self, r: float, y: float) -> tuple[float, float, float, bool]:
         """One step."""

@@ -33,18 +33,17 @@ import random
 import threading
 import time
 from collections import deque
-from pathlib import Path
 from typing import Protocol
 
 import can
 
 from drivers import codec
+from drivers.bus import open_bus
 from drivers.config import BoxConfig
 from drivers.emulator.config import FaultConfig
+from drivers.errors import LinkError
 from drivers.linkbudget import budget
 from drivers.vbus import FastVirtualBus
-from hil.bench import Bench
-from hil.errors import LinkError
 
 log = logging.getLogger(__name__)
 
@@ -305,25 +304,8 @@ class EmulatorNode:
 
 def _node_bus(cfg: BoxConfig) -> can.BusABC:
     """The node's own bus on the bench's interface and channel (no host-side filters)."""
-    from drivers.canbox import open_bus
-
     return open_bus(cfg, [
         {"can_id": codec.NMT_ID, "can_mask": 0x7FF, "extended": False},
         {"can_id": codec.SYNC_ID, "can_mask": 0x7FF, "extended": False},
         {"can_id": codec.COMMAND_BASE + cfg.node_id, "can_mask": 0x7FF, "extended": False},
     ])
-
-
-def node_for_bench(bench: Bench, cfg: BoxConfig) -> EmulatorNode:
-    """The emulator node of a bench: its ``emulator:`` physics behind its ``box:`` protocol."""
-    from drivers.emulator.config import emulator_config
-    from drivers.emulator.stage import StageModel
-
-    if bench.emulator is None:
-        raise LinkError(f"{bench.source}: this bench names no emulator")
-    ecfg = emulator_config(bench.emulator, bench.source, Path(bench.source).parent)
-    stage = StageModel(ecfg, bench.ts_s)
-    full = (1 << cfg.dac.bits) - 1
-    span = cfg.dac.max_v - cfg.dac.min_v
-    initial = int(min(max(round((bench.limits.safe_v - cfg.dac.min_v) / span * full), 0), full))
-    return EmulatorNode(cfg, stage, ecfg.faults, initial_code=initial)

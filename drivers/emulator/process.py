@@ -1,13 +1,13 @@
-"""The emulator node as a process of its own (``hil emulator --bench FILE``).
+"""The emulator node as a process of its own.
 
 The node needs a bus between processes: ``udp_multicast`` (no kernel support
-needed) or ``socketcan`` (``vcan0`` or a real interface). It prints one line
-starting with :data:`READY` on stdout once it is on the bus, then serves until
-SIGINT or SIGTERM.
-
-:class:`EmulatorProcess` starts that command as a child process and stops it
-again; :func:`drivers.canbox.from_bench` uses it for ``emulator.run: process``
-so that a bench file alone brings up its emulator.
+needed) or ``socketcan`` (``vcan0`` or a real interface). :func:`serve` runs a
+node until it is told to stop, after printing one line starting with
+:data:`READY` once it is on the bus. :class:`EmulatorProcess` starts a command
+that does so (the bench's ``hil emulator --bench FILE``) as a child process,
+waits for that line, and stops it again; the bench opener
+(:mod:`hil.loop.boxes`) uses it for ``emulator.run: process`` so that a bench
+file alone brings up its emulator.
 """
 
 from __future__ import annotations
@@ -16,23 +16,17 @@ import os
 import selectors
 import signal
 import subprocess
-import sys
 import threading
 import time
-from collections.abc import Callable
-from pathlib import Path
-from types import FrameType, TracebackType
+from collections.abc import Callable, Sequence
+from types import TracebackType
 
-from drivers.config import BoxConfig, box_config
-from drivers.emulator.node import node_for_bench
-from hil.bench import Bench, load_bench
-from hil.errors import BoxError, LinkError
+from drivers.config import BoxConfig
+from drivers.emulator.node import EmulatorNode
+from drivers.errors import BoxError, LinkError
 
 #: first word of the line the emulator prints when it is on the bus
 READY = "emulator-ready"
-
-#: the ``hil`` console script's entry, for ``python -c`` (works without the script on PATH)
-_HIL_MAIN = "import sys; from hil.cli import main; sys.exit(main())"
 
 #: how long a child emulator may take to start (imports, plant discretisation), s
 START_TIMEOUT_S = 60.0
@@ -48,12 +42,14 @@ def check_process_bus(cfg: BoxConfig) -> None:
         )
 
 
-def run_emulator(bench: Bench, stop: threading.Event,
-                 ready: Callable[[str], None] | None = None) -> dict[str, int]:
-    """Serve the bench's emulator node until ``stop`` is set; returns its counters."""
-    cfg = box_config(bench)
+def serve(node: EmulatorNode, stop: threading.Event,
+          ready: Callable[[str], None] | None = None) -> dict[str, int]:
+    """Serve ``node`` until ``stop`` is set; returns its counters.
+
+    ``ready`` gets the :data:`READY` line once the node is on the bus.
+    """
+    cfg = node.cfg
     check_process_bus(cfg)
-    node = node_for_bench(bench, cfg)
     with node:
         if ready is not None:
             ready(f"{READY} node {cfg.node_id} on {cfg.can.interface}:{cfg.can.channel} "
@@ -62,30 +58,24 @@ def run_emulator(bench: Bench, stop: threading.Event,
         return {"cycles": node.cycles, "bad": node.bad}
 
 
-def main_loop(bench_path: Path) -> int:
-    """``hil emulator``: load the bench, serve, stop cleanly on SIGINT/SIGTERM."""
-    bench = load_bench(bench_path)
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        counts = run_emulator(bench, stop, lambda line: print(line, flush=True))
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-    print(f"emulator stopped after {counts['cycles']} cycles ({counts['bad']} bad frames)",
-          flush=True)
-    return 0
-
-
 class EmulatorProcess:
-    """``hil emulator --bench FILE`` as a child process, for the life of a ``with`` block."""
+    """A command that serves an emulator node, as a child process for the life of a ``with``.
 
-    def __init__(self, bench_path: str | Path, start_timeout_s: float = START_TIMEOUT_S) -> None:
-        self.bench_path = Path(bench_path)
+    Parameters
+    ----------
+    command : sequence of str
+        The command line; the child must print a line starting with :data:`READY`
+        once its node is on the bus, and stop cleanly on SIGTERM.
+    label : str
+        What to name in errors (the bench file).
+    start_timeout_s : float
+        How long the child may take to print its ready line.
+    """
+
+    def __init__(self, command: Sequence[str], label: str,
+                 start_timeout_s: float = START_TIMEOUT_S) -> None:
+        self.command = list(command)
+        self.label = label
         self.start_timeout_s = start_timeout_s
         self.proc: subprocess.Popen[str] | None = None
         self.ready_line = ""
@@ -100,9 +90,8 @@ class EmulatorProcess:
 
     def start(self) -> None:
         """Start the child and wait for its ready line."""
-        cmd = [sys.executable, "-c", _HIL_MAIN, "emulator", "--bench", str(self.bench_path)]
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(self.command, stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         assert self.proc.stdout is not None
         deadline = time.monotonic() + self.start_timeout_s
         with selectors.DefaultSelector() as sel:
@@ -121,7 +110,7 @@ class EmulatorProcess:
         what = ("exited before it was ready" if self.proc.poll() is not None
                 else f"was not ready within {self.start_timeout_s:g} s")
         err = self._stop_and_collect()
-        raise BoxError(f"{self.bench_path}: the emulator process {what}: {err or 'no output'}")
+        raise BoxError(f"{self.label}: the emulator process {what}: {err or 'no output'}")
 
     def _stop_and_collect(self) -> str:
         proc, self.proc = self.proc, None

@@ -24,10 +24,9 @@ import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
 
-from drivers.emulator.config import EmulatorConfig
+from drivers.emulator.config import EmulatorConfig, PlantModel
 from drivers.emulator.hysteresis import BoucWen, BoucWenParams, PrandtlIshlinskii
-from hil.errors import BenchError
-from hil.plant import Plant
+from drivers.errors import DriverConfigError
 
 _NOISE_BLOCK = 1 << 14
 
@@ -44,13 +43,13 @@ class StageStatus(IntFlag):
 
 
 def zoh_matrices(
-    plant: Plant, ts_s: float
+    plant: PlantModel, ts_s: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Exact ZOH discretisation ``(Phi, Gamma, C, D)`` of a balanced realisation of G.
 
     Parameters
     ----------
-    plant : Plant
+    plant : PlantModel
         The continuous plant.
     ts_s : float
         Sample period, s.
@@ -122,7 +121,8 @@ class StageModel:
 
     def __init__(self, cfg: EmulatorConfig, ts_s: float) -> None:
         if not (ts_s > 0.0 and math.isfinite(ts_s)):
-            raise BenchError(f"{cfg.source}: ts_s: expected a finite period > 0, got {ts_s!r}")
+            raise DriverConfigError(
+                f"{cfg.source}: ts_s: expected a finite period > 0, got {ts_s!r}")
         self.cfg = cfg
         self.ts_s = float(ts_s)
         phi, gamma, c, d = zoh_matrices(cfg.plant, self.ts_s)

@@ -2,8 +2,8 @@
 
 Each subcommand lives in its own module under :mod:`hil.cli` with a
 ``register(subparsers)`` function that adds its parser and sets ``func``.
-A :class:`~hil.errors.HilError` becomes one line on stderr and its exit code;
-no traceback reaches the operator.
+A :class:`~hil.errors.HilError` or :class:`~drivers.errors.DriverError` becomes
+one line on stderr and its exit code; no traceback reaches the operator.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
+from drivers.errors import DriverError
 from hil import __version__
 from hil.errors import HilError
 
@@ -63,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         rc = args.func(args)
-    except HilError as exc:
+    except (HilError, DriverError) as exc:
         print(f"hil: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:

@@ -9,11 +9,11 @@ from typing import Any
 
 from hil import paper_values
 from hil.cli.output import print_json
-from hil.designfile import Design
+from hil.design.designfile import Design
+from hil.design.placement import DEFAULT_G_MAX, DEFAULT_TOL, place_dpf
+from hil.design.plant import Plant, load_plant
+from hil.design.roots import dpf_rightmost
 from hil.errors import DesignError
-from hil.placement import DEFAULT_G_MAX, DEFAULT_TOL, place_dpf
-from hil.plant import Plant, load_plant
-from hil.roots import dpf_rightmost
 
 #: the paper's DPF (section III.A), printed beside ours
 PAPER_DPF = {k: paper_values.GAINS["pi+dpf"][k] for k in ("tau_s", "g")}

@@ -11,14 +11,14 @@ from typing import Any
 import numpy as np
 
 from hil import paper_values
-from hil.bench import load_bench
 from hil.cli.output import clean, print_json
-from hil.designfile import Design, load_design
+from hil.design.designfile import Design, load_design
+from hil.design.locus import FreqModel, continuous_model, margin_region
+from hil.design.plant import Plant, load_plant
+from hil.design.predict_ct import PREDICTION_KEYS
+from hil.design.predict_dt import BenchTiming, discrete_model, loop_predictions, loop_stable
 from hil.errors import ConfigError, DesignError
-from hil.locus import FreqModel, continuous_model, margin_region
-from hil.plant import Plant, load_plant
-from hil.predict_ct import PREDICTION_KEYS
-from hil.predict_dt import BenchTiming, discrete_model, loop_predictions, loop_stable
+from hil.loop.bench import load_bench
 
 DEFAULT_BENCH = "benches/emulated.yaml"
 DEFAULT_LOADED = "designs/stage-loaded.yaml"
@@ -37,7 +37,7 @@ def _default(rel: str) -> str:
 
 def _timing(bench_path: str | None) -> tuple[BenchTiming, str]:
     path = bench_path or _default(DEFAULT_BENCH)
-    return BenchTiming.from_bench(load_bench(path)), path
+    return load_bench(path).timing(), path
 
 
 def _stability(kind: str, plant: Plant, g: float, tau_s: float,
@@ -55,7 +55,7 @@ def _model(kind: str, plant: Plant, g: float, tau_s: float, timing: BenchTiming)
 
 def predictions(design: Design, timing: BenchTiming, bench_path: str) -> dict[str, Any]:
     """``{"continuous": {...}, "discrete": {...}, "bench": {...}}`` for a design with PI gains
-    (:func:`hil.predict_dt.loop_predictions`)."""
+    (:func:`hil.design.predict_dt.loop_predictions`)."""
     return loop_predictions(design.plant, design.g, design.tau_s, design.kp, design.ki, timing,
                             bench_path)
 
@@ -105,7 +105,7 @@ def cmd_pi(args: argparse.Namespace) -> int:
     model = _model(args.model, p, g, tau, timing)
     region = margin_region(model, args.gm_db, args.pm_deg)
     stab = _stability(args.model, p, g, tau, timing)
-    from hil.locus import best_in_region, inside
+    from hil.design.locus import best_in_region, inside
 
     if args.kp is not None:
         res = inside(args.kp, args.ki, region, model, stab)
@@ -131,7 +131,7 @@ def cmd_pi(args: argparse.Namespace) -> int:
     design.sections["predictions"] = clean(predictions(design, timing, bench_path))
     design.save(args.design)
     if args.plot:
-        from hil import design_figures as figs
+        from hil.design import figures as figs
 
         figs.pi_figures(design, region, timing, Path(args.plot))
     warnings = bench_warnings(design.sections["predictions"], args.gm_db, args.pm_deg,
@@ -168,7 +168,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         design.sections["predictions"] = clean(pred)
         design.save(args.design)
     if args.plot:
-        from hil import design_figures as figs
+        from hil.design import figures as figs
 
         figs.check_figures(design, timing, Path(args.plot))
     if args.json:
@@ -182,7 +182,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- sweep
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``hil design sweep``."""
-    from hil.variants import resonance_sweep
+    from hil.design.variants import resonance_sweep
 
     if not (args.step > 0 and 0 < args.lo <= args.hi):
         raise ConfigError(f"--lo, --hi, --step: expected 0 < lo <= hi and step > 0, got "
@@ -192,7 +192,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     res = resonance_sweep(design.plant, design.g, design.tau_s, design.kp, design.ki, timing,
                           scales=np.arange(args.hi, args.lo - 1e-9, -args.step))
     if args.plot:
-        from hil import design_figures as figs
+        from hil.design import figures as figs
 
         figs.sweep_figure(res, Path(args.plot) / "bandwidth-vs-resonance.png")
     if args.json:
@@ -216,8 +216,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- joint
 def cmd_joint(args: argparse.Namespace) -> int:
     """``hil design joint``."""
-    from hil.joint import JointSpec, joint_design
-    from hil.roots import dpf_rightmost
+    from hil.design.joint import JointSpec, joint_design
+    from hil.design.roots import dpf_rightmost
 
     design = load_design(args.design)
     loaded = load_plant(args.loaded or _default(DEFAULT_LOADED))
@@ -247,7 +247,7 @@ def cmd_joint(args: argparse.Namespace) -> int:
         new.sections = clean(new.sections)
         new.save(args.out)
         if args.plot:
-            from hil import design_figures as figs
+            from hil.design import figures as figs
 
             figs.check_figures(new, timing, Path(args.plot), prefix="joint-")
     if args.json:

@@ -8,9 +8,9 @@ from typing import Any
 
 
 def _run(args: argparse.Namespace) -> int:
-    from drivers.emulator.process import main_loop
+    from hil.loop.boxes import serve_bench
 
-    return main_loop(Path(args.bench))
+    return serve_bench(Path(args.bench))
 
 
 def register(sub: Any) -> None:

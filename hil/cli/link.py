@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from drivers.config import box_config
 from drivers.linkbudget import Budget, budget
-from hil.bench import load_bench
 from hil.cli.output import print_json
+from hil.loop.bench import load_bench
+from hil.loop.boxconfig import box_config
 
 
 def _text(source: str, cycle: str, via: str, b: Budget) -> str:

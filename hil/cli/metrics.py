@@ -6,8 +6,8 @@ import argparse
 from typing import Any
 
 from hil.cli.output import print_json
-from hil.logread import read_run
-from hil.metrics import run_metrics
+from hil.log.reader import read_run
+from hil.review.metrics import run_metrics
 
 
 def _fmt(v: Any, unit: str = "", scale: float = 1.0, digits: int = 4) -> str:

@@ -6,8 +6,8 @@ import argparse
 from typing import Any
 
 from hil.cli.output import print_json
-from hil.compare import compare_paths, render
-from hil.report import report_paths
+from hil.review.compare import compare_paths, render
+from hil.review.report import report_paths
 
 
 def _report(args: argparse.Namespace) -> int:

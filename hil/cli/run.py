@@ -3,7 +3,7 @@
 Exit codes: 0 completed; 2 bad input; 3 link budget refused or box unreachable;
 130 SIGINT; 143 SIGTERM; 20 missing samples; 21 heartbeat lost; 22 sensor out
 of range; 23 sensor frozen; 24 real-time overruns; 25 box error; 26 non-finite
-command (see :class:`hil.safety.StopReason`).
+command (see :class:`hil.loop.safety.StopReason`).
 """
 
 from __future__ import annotations
@@ -14,13 +14,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hil import experiments
-from hil.bench import load_bench
 from hil.cli.output import print_json
-from hil.controllers import CONTROLLERS
-from hil.designfile import load_design
+from hil.design.designfile import load_design
 from hil.errors import ConfigError
-from hil.executive import run
+from hil.loop import experiments
+from hil.loop.bench import load_bench
+from hil.loop.controllers import CONTROLLERS
+from hil.loop.executive import run
 
 #: CLI option -> experiment parameter
 _PARAMS = ("freq_hz", "pp_um", "step_um", "duration_s", "offset_um", "amp_um", "rms_um",

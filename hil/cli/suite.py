@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from hil.report import tables
+from hil.review.report import tables
 from hil.suite import check_paths, run_suite
 
 

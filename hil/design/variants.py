@@ -35,11 +35,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from hil import paper_values
+from hil.design.locus import bandwidth, continuous_model, peak_db
+from hil.design.plant import Plant
+from hil.design.predict_ct import closed_loop_dde, spectral_abscissa
+from hil.design.predict_dt import (
+    BenchTiming,
+    closed_loop,
+    discrete_abscissa,
+    discrete_model,
+    loop_stable,
+)
 from hil.errors import DesignError
-from hil.locus import bandwidth, continuous_model, peak_db
-from hil.plant import Plant
-from hil.predict_ct import closed_loop_dde, spectral_abscissa
-from hil.predict_dt import BenchTiming, closed_loop, discrete_abscissa, discrete_model, loop_stable
 
 #: the paper's unloaded and loaded resonance frequencies, Hz (section IV.D)
 PAPER_UNLOADED_HZ = paper_values.RESONANCE_HZ["unloaded"]

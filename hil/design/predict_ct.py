@@ -1,7 +1,7 @@
 """Continuous-time prediction of the PI+DPF loop (the paper's model, with the true delay).
 
 Frequency-domain figures are exact: ``L(j w) = C(j w) G / (1 - G F)`` with
-``F = g (1 - e^{-j w tau})`` is evaluated pointwise (:mod:`hil.locus`), so the
+``F = g (1 - e^{-j w tau})`` is evaluated pointwise (:mod:`hil.design.locus`), so the
 bandwidth, peak and margins need no approximation of the delay.
 
 Time domain: the closed loop is the retarded DDE
@@ -10,7 +10,7 @@ Time domain: the closed loop is the retarded DDE
 
 (:func:`closed_loop_dde`; ``X`` = plant state in controllable canonical form and
 the PI integrator). Its spectral abscissa is the real part of the rightmost root
-from :func:`hil.roots.rightmost_roots` (GRKM + Newton). Its step response is
+from :func:`hil.design.roots.rightmost_roots` (GRKM + Newton). Its step response is
 computed by an *exponential integrator on the method of steps*
 (:func:`step_response`): a step ``h = tau / N`` so that the delayed sample falls
 on the grid, the delay-free part integrated exactly (``phi``-functions from one
@@ -31,9 +31,9 @@ from numpy.typing import NDArray
 from scipy.linalg import expm
 from scipy.signal import tf2ss
 
+from hil.design.locus import FArr, bandwidth, continuous_model, loop_margins, peak_db
+from hil.design.plant import Plant
 from hil.errors import DesignError
-from hil.locus import FArr, bandwidth, continuous_model, loop_margins, peak_db
-from hil.plant import Plant
 
 #: keys of every prediction, in report order
 PREDICTION_KEYS = ("bandwidth_hz", "peak_db", "gm_db", "pm_deg", "rise_s", "settling_s",
@@ -150,7 +150,7 @@ def closed_loop_dde(plant: Plant, g: float, tau_s: float, kp: float, ki: float) 
 
 def spectral_abscissa(dde: LoopDde) -> float:
     """Real part of the rightmost root of ``det(sI - a0 - a1 e^{-s tau}) = 0`` (GRKM + Newton)."""
-    from hil.roots import rightmost_roots
+    from hil.design.roots import rightmost_roots
 
     if not np.any(dde.a1) or dde.tau_s == 0.0:
         return float(np.max(np.linalg.eigvals(dde.a0 + dde.a1).real))

@@ -2,7 +2,7 @@
 
 An independent method (Breda, Maset and Vermiglio's pseudospectral
 discretisation) used by the tests and the benchmark to check
-:mod:`hil.grkm` and :mod:`hil.roots`. The state of ``x' = A x + B x(t - tau)``
+:mod:`hil.design.grkm` and :mod:`hil.design.roots`. The state of ``x' = A x + B x(t - tau)``
 is the history ``phi`` on ``[-tau, 0]``; its generator acts as ``phi -> phi'``
 with the domain condition ``phi'(0) = A phi(0) + B phi(-tau)``. Collocating
 ``phi`` at the N + 1 Chebyshev points ``theta_j = tau (cos(j pi / N) - 1) / 2``

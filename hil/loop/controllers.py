@@ -16,7 +16,7 @@ prediction uses too:
   lies outside ``[u_min, u_max]`` and ``e_k`` pushes it further out, ``I`` keeps
   its old value on that step. Inside the limits the behaviour is exactly C(z).
 * DPF (inner loop, Fig. 5): ``u_dpf_k = g*(y_k - yd_k)``, ``yd_k`` read from a
-  ring buffer of past ``y`` with the taps of :func:`hil.fracdelay.delay_taps`.
+  ring buffer of past ``y`` with the taps of :func:`hil.design.fracdelay.delay_taps`.
 * PI+DPF: ``u = C(r - y) + F y`` = ``u_pi + u_dpf``; PI alone: ``u = u_pi``.
 * Open loop: ``u_k = r_k / G(0)`` (sensor volts -> DAC volts feed-forward).
 
@@ -30,9 +30,9 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
-from hil.designfile import Design
+from hil.design.designfile import Design
+from hil.design.fracdelay import DelayTaps, delay_taps
 from hil.errors import ConfigError
-from hil.fracdelay import DelayTaps, delay_taps
 
 CONTROLLERS: tuple[str, ...] = ("pi+dpf", "pi", "open-loop")
 

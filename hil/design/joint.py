@@ -2,16 +2,16 @@
 
 Goal: the largest discrete-time -3 dB bandwidth (the *smallest* over the plants
 given, e.g. the nominal and the loaded stage) with, on every plant at once and
-for the loop exactly as the bench runs it (:mod:`hil.predict_dt`):
+for the loop exactly as the bench runs it (:mod:`hil.design.predict_dt`):
 ``GM >= gm_db``, ``PM >= pm_deg`` (margins of the discrete loop gain) and a
 closed-loop peak ``<= peak_db`` -- both ``max |T|`` and the passband ripple
-(:func:`hil.locus.batch_closed_loop`: no resonance sitting on a dip, which
+(:func:`hil.design.locus.batch_closed_loop`: no resonance sitting on a dip, which
 would pass a -2.9 dB trough off as bandwidth). Every candidate that is accepted is confirmed
 stable by the eigenvalues of the sampled closed loop *and* by the rightmost
-root of the continuous PI+DPF DDE (:func:`hil.roots.rightmost_roots`).
+root of the continuous PI+DPF DDE (:func:`hil.design.roots.rightmost_roots`).
 
 Method: for a given ``(g, tau)`` the best ``(kp, ki)`` comes from the margin
-regions of the discrete loci (:func:`hil.locus.best_point`, vectorised). The
+regions of the discrete loci (:func:`hil.design.locus.best_point`, vectorised). The
 outer ``(g, tau)`` search is a coarse grid (``log g`` by ``tau``), then
 Nelder-Mead from the best grid points in the same coordinates, then a final
 check of the winner on the full-resolution models.
@@ -26,11 +26,18 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
+from hil.design.locus import Choice, best_point, margin_region, ripple_db
+from hil.design.plant import Plant
+from hil.design.predict_ct import predict_continuous
+from hil.design.predict_dt import (
+    BenchTiming,
+    Zoh,
+    discrete_model,
+    loop_stable,
+    predict_discrete,
+    zoh,
+)
 from hil.errors import DesignError
-from hil.locus import Choice, best_point, margin_region, ripple_db
-from hil.plant import Plant
-from hil.predict_ct import predict_continuous
-from hil.predict_dt import BenchTiming, Zoh, discrete_model, loop_stable, predict_discrete, zoh
 
 
 @dataclass(frozen=True)

@@ -44,8 +44,8 @@ from matplotlib.path import Path as _MplPath
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from hil.design.plant import Plant
 from hil.errors import DesignError
-from hil.plant import Plant
 
 FArr = NDArray[np.float64]
 CArr = NDArray[np.complex128]

@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from hil import __version__, yamlio
+from hil.design.plant import Plant, plant_from_mapping
 from hil.errors import ConfigError
-from hil.plant import Plant, plant_from_mapping
 
 
 @dataclass

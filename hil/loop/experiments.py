@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from hil import references as refs
 from hil.errors import ConfigError
+from hil.loop import references as refs
 from hil.yamlio import check_number
 
 #: common keys and their defaults

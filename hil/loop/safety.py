@@ -20,8 +20,8 @@ from dataclasses import dataclass
 from enum import Enum
 
 from drivers.codec import Status
-from hil.bench import Limits
-from hil.loopschema import LoopFlags
+from hil.log.schema import LoopFlags
+from hil.loop.bench import Limits
 
 #: ADC code unchanged for this many steps while the command moves: frozen sensor
 FROZEN_STEPS = 400

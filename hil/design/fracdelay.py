@@ -4,7 +4,7 @@ The delay tau is rarely a whole number of samples (the paper's 2.1721e-4 s is
 4.344 samples at 20 kHz). The bench reads y(t - tau) by Lagrange
 interpolation of order ``order`` between stored samples; the default order 1
 is linear interpolation between y[k - N] and y[k - N - 1]. The controller
-(:mod:`hil.controllers`) and the design module's discrete prediction both use
+(:mod:`hil.loop.controllers`) and the design module's discrete prediction both use
 :func:`delay_taps`, so the prediction is of the loop exactly as it runs.
 """
 

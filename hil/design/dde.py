@@ -25,8 +25,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from hil.design.plant import Plant
 from hil.errors import DesignError
-from hil.plant import Plant
 
 __all__ = ["dpf_dde"]
 
@@ -55,7 +55,7 @@ def dpf_dde(plant: Plant, g: float) -> tuple[NDArray[np.float64], NDArray[np.flo
 
     Examples
     --------
-    >>> from hil.plant import Plant
+    >>> from hil.design.plant import Plant
     >>> A, B = dpf_dde(Plant.from_coeffs([1.0], [1.0, 2.0]), 0.5)
     >>> float(A[0, 0]), float(B[0, 0])
     (-1.5, -0.5)

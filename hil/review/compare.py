@@ -9,7 +9,6 @@ figures and B's change against A (for errors: the reduction, 1 - B/A).
 
 from __future__ import annotations
 
-import glob
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from hil.errors import LogError
-from hil.report import Reviewed, review
-from hil.run_figures import is_loaded
+from hil.log.files import expand
+from hil.review.figures import is_loaded
+from hil.review.report import Reviewed, review
 
 #: (section of run_metrics, key, label, lower is better)
 _FIGURES: tuple[tuple[str, str, str, bool], ...] = (
@@ -31,22 +31,6 @@ _FIGURES: tuple[tuple[str, str, str, bool], ...] = (
     ("step", "settling_s", "settling s", True),
     ("step", "overshoot_pct", "overshoot %", True),
 )
-
-
-def expand(spec: str | Path) -> list[Path]:
-    """A file, a directory's ``*.mcap`` or a glob -> sorted files (LogError if none)."""
-    p = Path(spec)
-    if p.is_dir():
-        files = sorted(p.glob("*.mcap"))
-    elif any(ch in str(spec) for ch in "*?["):
-        files = sorted(Path(f) for f in glob.glob(str(spec)))
-    else:
-        if not p.exists():
-            raise LogError(f"{p}: no such log file or directory")
-        files = [p]
-    if not files:
-        raise LogError(f"{spec}: no .mcap files there")
-    return files
 
 
 Key = tuple[str, str, float, bool, str]

@@ -54,7 +54,7 @@ __all__ = [
 ]
 
 #: default number of intervals. On the paper's stage the raw GRKM root has a relative
-#: error ~1e-7 at m = 20 (6e-9 at m = 40); :func:`hil.roots.rightmost_roots` refines it
+#: error ~1e-7 at m = 20 (6e-9 at m = 40); :func:`hil.design.roots.rightmost_roots` refines it
 #: by Newton to ~1e-15, and one evaluation stays well under 1 ms (benchmarks/bench_dpf.py).
 DEFAULT_M = 20
 #: with the default m, intervals are made short enough that h * |eig| <= this

@@ -10,7 +10,7 @@ must be real, so the problem is the 1-D root find ``Im h(tau) = 0`` (one root pe
 half-turn of ``e^{-s* tau}``: the "branches"), then ``g = 1 / h(tau)``. Every
 sign change of ``Im h`` on a grid over the search box is polished by Brent's
 method; a candidate is kept only when its ``g`` is in the box and GRKM
-(:func:`hil.roots.dpf_rightmost`, Newton-refined) confirms that the target *is*
+(:func:`hil.design.roots.dpf_rightmost`, Newton-refined) confirms that the target *is*
 the rightmost root. Candidates are checked by increasing delay and the first
 confirmed one (the shortest delay) wins.
 
@@ -30,11 +30,11 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq, differential_evolution, minimize
 
-from hil import grkm
-from hil.dde import dpf_dde
+from hil.design import grkm
+from hil.design.dde import dpf_dde
+from hil.design.plant import Plant
+from hil.design.roots import default_m, dpf_rightmost, single_threaded_blas
 from hil.errors import DesignError
-from hil.plant import Plant
-from hil.roots import default_m, dpf_rightmost, single_threaded_blas
 
 __all__ = ["DEFAULT_G_MAX", "Placement", "default_tau_max", "eq13_objective", "place_dpf"]
 
@@ -173,7 +173,7 @@ def place_dpf(
     tol : float
         Residual (rad/s) the result must reach.
     m : int or None
-        GRKM intervals for the confirmation (``None``: :data:`hil.grkm.DEFAULT_M`).
+        GRKM intervals for the confirmation (``None``: :data:`hil.design.grkm.DEFAULT_M`).
     grid_per_period : int
         Grid points per period of ``e^{-s* tau}`` when bracketing ``Im h(tau) = 0``.
     strategy : {"auto", "direct", "global"}
@@ -196,7 +196,7 @@ def place_dpf(
 
     Examples
     --------
-    >>> from hil.plant import load_plant
+    >>> from hil.design.plant import load_plant
     >>> p = place_dpf(load_plant("designs/stage-paper.yaml"), -3000 + 9769.9j)
     >>> round(p.tau_s, 9), round(p.g, 5), p.rightmost_confirmed
     (0.000217337, 0.32912, True)

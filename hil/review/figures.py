@@ -14,9 +14,9 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from hil import metrics
 from hil.errors import HilError
-from hil.logread import Run
+from hil.log.reader import Run
+from hil.review import metrics
 
 Png = tuple[str, bytes]
 _COLOURS = {"open-loop": "tab:gray", "pi": "tab:blue", "pi+dpf": "tab:red"}

@@ -24,9 +24,10 @@ import numpy as np
 
 from hil import paper_values as paper
 from hil.errors import HilError, LogError
-from hil.logread import Run, read_run
-from hil.metrics import run_info, run_metrics
-from hil.run_figures import CONTROLLER_ORDER, all_figures, is_loaded
+from hil.log.files import expand
+from hil.log.reader import Run, read_run
+from hil.review.figures import CONTROLLER_ORDER, all_figures, is_loaded
+from hil.review.metrics import run_info, run_metrics
 
 CONTROLLERS_I = ("pi", "pi+dpf")
 
@@ -357,8 +358,6 @@ def _json_default(o: Any) -> Any:
 
 def report_paths(paths: Sequence[str | Path], out: str | Path) -> ReportFiles:
     """Read, review and write the report of the given files (``hil report``)."""
-    from hil.compare import expand
-
     files = [f for p in paths for f in expand(p)]
     if not files:
         raise HilError(f"report: no .mcap files in {', '.join(map(str, paths))}")

@@ -64,7 +64,7 @@ from mcap.records import (
 
 from hil import __version__
 from hil.errors import LogError
-from hil.loopschema import (
+from hil.log.schema import (
     LOOP_SCHEMA_NAME,
     LOOP_SCHEMA_TEXT,
     LOOP_STRUCT,
@@ -261,7 +261,7 @@ class Recorder:
 
     # ------------------------------------------------------------ rare records
     def event(self, level: int, message: str, k: int | None = None,
-              name: str = "hil.executive") -> None:
+              name: str = "hil.loop.executive") -> None:
         """A ``foxglove.Log`` on ``/events`` at step ``k`` (None: at the first step)."""
         lt = self.start_unix_ns + (0 if k is None else k) * self.ts_ns
         data = json.dumps({"timestamp": {"sec": lt // 1_000_000_000,

@@ -5,7 +5,7 @@ The roots are the zeros of the characteristic function
     f(s) = det(sI - A - B e^{-s tau}).
 
 :func:`rightmost_roots` takes the Floquet multipliers ``mu`` from GRKM
-(:mod:`hil.grkm`), turns each into a root ``ln(mu)/tau + 2 pi j k / tau`` on the
+(:mod:`hil.design.grkm`), turns each into a root ``ln(mu)/tau + 2 pi j k / tau`` on the
 right branch ``k`` and refines it by Newton's method on ``f``: GRKM finds *which*
 roots are rightmost, Newton makes them exact to machine precision.
 
@@ -29,9 +29,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits  # type: ignore[import-untyped]
 
-from hil import grkm
-from hil.dde import dpf_dde
-from hil.plant import Plant
+from hil.design import grkm
+from hil.design.dde import dpf_dde
+from hil.design.plant import Plant
 
 __all__ = [
     "char_derivative",
@@ -184,7 +184,7 @@ def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
     max_move : float or None
         Abandon (as not converged) a run that moves farther than this from its start.
     balanced : bool
-        Whether ``A``, ``B`` are balanced already (:func:`hil.grkm.balance`).
+        Whether ``A``, ``B`` are balanced already (:func:`hil.design.grkm.balance`).
 
     Returns
     -------
@@ -268,8 +268,8 @@ def rightmost_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
     count : int
         How many roots to return; each member of a conjugate pair counts.
     m : int or None
-        GRKM intervals (even); ``None`` = :data:`hil.grkm.DEFAULT_M`, raised for long
-        delays by :func:`hil.grkm.auto_m` (``h |eig(A + B)| <= 0.5``).
+        GRKM intervals (even); ``None`` = :data:`hil.design.grkm.DEFAULT_M`, raised for long
+        delays by :func:`hil.design.grkm.auto_m` (``h |eig(A + B)| <= 0.5``).
 
     Returns
     -------
@@ -333,7 +333,7 @@ def default_m(A: ArrayLike, B: ArrayLike, tau_s: float) -> int:
     Returns
     -------
     int
-        :data:`hil.grkm.DEFAULT_M`, raised for long delays so that
+        :data:`hil.design.grkm.DEFAULT_M`, raised for long delays so that
         ``h (||A|| + ||B||) <= 0.5`` (before any doubling when the dominant
         multiplier yields no root).
     """
@@ -423,7 +423,7 @@ def dpf_rightmost(plant: Plant, g: float, tau_s: float, count: int = 1,
     count : int
         Number of roots (each conjugate-pair member counts).
     m : int or None
-        GRKM intervals; ``None`` = :data:`hil.grkm.DEFAULT_M`.
+        GRKM intervals; ``None`` = :data:`hil.design.grkm.DEFAULT_M`.
 
     Returns
     -------

@@ -7,7 +7,7 @@ The sampled loop (``docs/design-pi.md``, ``notes/contracts``):
 * timing: ``u_k`` is computed from ``y_k`` and applied at SYNC ``k+1`` (one sample of
   computation delay), plus ``box.link.delay_samples`` whole samples of link delay;
 * DPF: ``u_dpf_k = g (y_k - yd_k)``, ``yd_k = sum_i taps[i] y[k - first - i]`` from
-  :func:`hil.fracdelay.delay_taps` at the bench's ``dpf_interp_order`` (1 = linear
+  :func:`hil.design.fracdelay.delay_taps` at the bench's ``dpf_interp_order`` (1 = linear
   interpolation between the two samples around ``tau / Ts``);
 * PI by Tustin: ``I_k = I_{k-1} + ki Ts/2 (e_k + e_{k-1})``, ``u_pi_k = kp e_k + I_k``.
 
@@ -27,12 +27,18 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import cont2discrete
 
-from hil.bench import Bench
-from hil.errors import DesignError
-from hil.fracdelay import DelayTaps, delay_taps
-from hil.locus import CArr, FArr, FreqModel, bandwidth, loop_margins, peak_db, reference_frequency
-from hil.plant import Plant
-from hil.predict_ct import (
+from hil.design.fracdelay import DelayTaps, delay_taps
+from hil.design.locus import (
+    CArr,
+    FArr,
+    FreqModel,
+    bandwidth,
+    loop_margins,
+    peak_db,
+    reference_frequency,
+)
+from hil.design.plant import Plant
+from hil.design.predict_ct import (
     PREDICTION_KEYS,
     StepFigures,
     closed_loop_dde,
@@ -45,22 +51,11 @@ from hil.predict_ct import (
 
 @dataclass(frozen=True)
 class BenchTiming:
-    """What of the bench file the discrete prediction uses."""
+    """What of the bench file the discrete prediction uses (:meth:`hil.loop.bench.Bench.timing`)."""
 
     ts_s: float
     interp_order: int = 1
     link_delay_samples: int = 0
-
-    @classmethod
-    def from_bench(cls, bench: Bench) -> BenchTiming:
-        """Read ``ts_s``, ``dpf_interp_order`` and ``box.link.delay_samples``."""
-        link = (bench.box or {}).get("link") or {}
-        d = link.get("delay_samples", 0) if isinstance(link, dict) else 0
-        if not isinstance(d, int) or isinstance(d, bool) or d < 0:
-            raise DesignError(
-                f"{bench.source}: key 'box.link.delay_samples': expected an integer >= 0, "
-                f"got {d!r}")
-        return cls(ts_s=bench.ts_s, interp_order=bench.dpf_interp_order, link_delay_samples=d)
 
 
 @dataclass(frozen=True)
@@ -122,7 +117,7 @@ def zoh_response(zd: Zoh, z: CArr) -> CArr:
 
 def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
                    n: int = 4000, zd: Zoh | None = None) -> FreqModel:
-    """The sampled outer loop as a :class:`~hil.locus.FreqModel` on ``(0, pi/Ts]``.
+    """The sampled outer loop as a :class:`~hil.design.locus.FreqModel` on ``(0, pi/Ts]``.
 
     ``P(z) = Gd / (1 - Gd Fd)`` with ``Gd = z^-(1+d) G_zoh(z)`` and
     ``Fd = g (1 - sum_i taps[i] z^-(first+i))``; ``I(z) = Ts/2 (z+1)/(z-1)``.
@@ -322,7 +317,7 @@ def loop_predictions(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     -------
     dict
         ``{"continuous": {...}, "discrete": {...}, "bench": {...}}``: the figures of
-        :func:`hil.predict_ct.predict_continuous` and :func:`predict_discrete` (keys
+        :func:`hil.design.predict_ct.predict_continuous` and :func:`predict_discrete` (keys
         ``PREDICTION_KEYS``) and the bench timing the discrete loop was predicted for.
     """
     ct = predict_continuous(plant, g, tau_s, kp, ki)

@@ -24,8 +24,8 @@ import numpy as np
 from scipy import signal
 
 from hil.errors import LogError
-from hil.logread import Run
-from hil.loopschema import LoopFlags
+from hil.log.reader import Run
+from hil.log.schema import LoopFlags
 from hil.yamlio import check_number
 
 _BLOCK = 1 << 21  # elements per vectorised block of the shift search

@@ -2,7 +2,7 @@
 
 ``run(bench, design, experiment, controller)`` does, in order: resolve the
 controller from the design; check the link budget (refuse a Ts the link cannot
-carry unless ``force``); open the box (``drivers.open_box``) and the recorder;
+carry unless ``force``); open the box (``hil.loop.boxes.open_box``) and the recorder;
 run every step; ramp the output to the bench's safe value on every stop;
 finish the log; return a :class:`RunResult`.
 
@@ -20,7 +20,7 @@ lateness on ``/timing``, counts overruns (a step starting more than Ts late)
 and applies ``bench.realtime`` (warn, or stop after N in a row). The garbage
 collector is frozen and disabled inside the loop.
 
-Exit codes (:class:`hil.safety.StopReason`): 0 completed, 130 SIGINT,
+Exit codes (:class:`hil.loop.safety.StopReason`): 0 completed, 130 SIGINT,
 143 SIGTERM, 20 missing samples, 21 heartbeat lost, 22 sensor out of range,
 23 sensor frozen, 24 real-time overruns, 25 box error, 26 non-finite command;
 before the first step: 2 bad input, 3 link budget refused or box unreachable.
@@ -47,18 +47,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from drivers import open_box
-from drivers.config import box_config
+from drivers.errors import BoxError, LinkError
 from drivers.linkbudget import budget
 from hil import __version__, yamlio
-from hil.bench import Bench
-from hil.controllers import Controller, make_controller
-from hil.designfile import Design
-from hil.errors import BoxError, LinkError
-from hil.experiments import Experiment
-from hil.loopschema import LoopFlags
-from hil.recorder import ERROR, INFO, WARNING, Recorder
-from hil.safety import MESSAGES, Limiter, SampleGuard, StopReason, stop_ramp
+from hil.design.designfile import Design
+from hil.log.recorder import ERROR, INFO, WARNING, Recorder
+from hil.log.schema import LoopFlags
+from hil.loop.bench import Bench
+from hil.loop.boxconfig import box_config
+from hil.loop.boxes import open_box
+from hil.loop.controllers import Controller, make_controller
+from hil.loop.experiments import Experiment
+from hil.loop.safety import MESSAGES, Limiter, SampleGuard, StopReason, stop_ramp
 
 #: real time: with more than this to a deadline, sleep (a blocking sleep also keeps a
 #: SCHED_FIFO thread under the kernel's RT throttling, 95 % of each second) ...
@@ -266,7 +266,7 @@ def run(
     force : bool
         Go on when the link budget says Ts does not fit.
     box : Box, optional
-        An unopened box to use instead of ``drivers.open_box(bench)``.
+        An unopened box to use instead of ``hil.loop.boxes.open_box(bench)``.
     """
     ts = bench.ts_s
     lim = bench.limits

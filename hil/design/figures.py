@@ -14,13 +14,19 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from hil.designfile import Design
-from hil.locus import Region, continuous_model, critical_curves, critical_frequency, outer_plant
-from hil.plant import Plant
-from hil.predict_ct import closed_loop_dde
-from hil.predict_ct import step_response as ct_step
-from hil.predict_dt import BenchTiming, closed_loop, discrete_model
-from hil.predict_dt import step_response as dt_step
+from hil.design.designfile import Design
+from hil.design.locus import (
+    Region,
+    continuous_model,
+    critical_curves,
+    critical_frequency,
+    outer_plant,
+)
+from hil.design.plant import Plant
+from hil.design.predict_ct import closed_loop_dde
+from hil.design.predict_ct import step_response as ct_step
+from hil.design.predict_dt import BenchTiming, closed_loop, discrete_model
+from hil.design.predict_dt import step_response as dt_step
 
 
 def _save(fig: Figure, path: Path) -> Path:

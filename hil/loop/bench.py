@@ -35,10 +35,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hil import yamlio
-from hil.errors import BenchError, ConfigError
+from hil.errors import BenchError, ConfigError, DesignError
+
+if TYPE_CHECKING:
+    from hil.design.predict_dt import BenchTiming
 
 _TOP = ("name", "description", "ts_s", "pacing", "box", "emulator", "limits", "realtime",
         "dpf_interp_order")
@@ -88,6 +91,23 @@ class Bench:
     def rate_hz(self) -> float:
         """Loop rate 1 / Ts."""
         return 1.0 / self.ts_s
+
+    def timing(self) -> BenchTiming:
+        """What the design module's discrete prediction needs of this bench.
+
+        ``ts_s``, ``dpf_interp_order`` and ``box.link.delay_samples``; a bad
+        ``delay_samples`` is a :class:`~hil.errors.DesignError` naming the key.
+        """
+        from hil.design.predict_dt import BenchTiming
+
+        link = (self.box or {}).get("link") or {}
+        d = link.get("delay_samples", 0) if isinstance(link, dict) else 0
+        if not isinstance(d, int) or isinstance(d, bool) or d < 0:
+            raise DesignError(
+                f"{self.source}: key 'box.link.delay_samples': expected an integer >= 0, "
+                f"got {d!r}")
+        return BenchTiming(ts_s=self.ts_s, interp_order=self.dpf_interp_order,
+                           link_delay_samples=d)
 
 
 def bench_from_mapping(data: Any, source: str) -> Bench:

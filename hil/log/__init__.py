@@ -1,0 +1,1 @@
+"""Run logs: the MCAP record layout, the recorder and the reader."""

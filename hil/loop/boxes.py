@@ -1,0 +1,153 @@
+"""The bench opener: the box a bench file names, by backend name, with its emulator.
+
+A backend is a factory ``(bench: hil.loop.bench.Bench) -> drivers.base.Box``
+named by ``box.backend`` in the bench file, imported lazily. The built-in one
+is ``can``; other packages add theirs through the entry-point group
+``hil.boxes``::
+
+    [project.entry-points."hil.boxes"]
+    mybox = "mypackage.mybox:from_bench"
+
+The ``can`` backend is where a bench is composed: the CAN driver
+(:class:`drivers.canbox.CanBox`) knows nothing of the emulator, so this
+module starts it when the bench says so. ``emulator.run: inprocess``: the
+emulator node joins the same virtual bus and the driver steps it in the
+caller's thread. ``emulator.run: process``: ``hil emulator --bench FILE`` runs
+as a child process for the box's lifetime (udp_multicast or socketcan). No
+``emulator:`` section: a real box.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import threading
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+from importlib.metadata import entry_points
+from pathlib import Path
+from types import FrameType
+
+from drivers.base import Box
+from drivers.canbox import CanBox, Peer
+from drivers.config import BoxConfig
+from drivers.emulator.node import EmulatorNode
+from drivers.errors import LinkError
+from hil.errors import BenchError
+from hil.loop.bench import Bench
+from hil.loop.boxconfig import box_config
+
+#: entry-point group of box backends
+GROUP = "hil.boxes"
+
+#: built-in backends: name -> "module:attribute"
+BUILTIN: dict[str, str] = {"can": "hil.loop.boxes:can_box"}
+
+#: the ``hil`` console script's entry, for ``python -c`` (works without the script on PATH)
+_HIL_MAIN = "import sys; from hil.cli import main; sys.exit(main())"
+
+Factory = Callable[[Bench], Box]
+
+
+# ---------------------------------------------------------------- registry
+def backends() -> dict[str, str]:
+    """Every known backend name -> its "module:attribute" (entry points may add or override)."""
+    found = dict(BUILTIN)
+    for ep in entry_points(group=GROUP):
+        found[ep.name] = ep.value
+    return found
+
+
+def _load(target: str, name: str) -> Factory:
+    module, _, attr = target.partition(":")
+    try:
+        obj = importlib.import_module(module)
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError) as exc:
+        raise BenchError(f"box backend {name!r} ({target}) cannot be loaded: {exc}") from None
+    if not callable(obj):
+        raise BenchError(f"box backend {name!r} ({target}) is not callable")
+    return obj
+
+
+def factory(name: str, source: str = "<bench>") -> Factory:
+    """The factory of backend ``name``; an unknown name says which ones exist."""
+    known = backends()
+    if name not in known:
+        exp = ", ".join(repr(k) for k in sorted(known))
+        raise BenchError(f"{source}: key 'box.backend': expected one of {exp}, got {name!r}")
+    return _load(known[name], name)
+
+
+def open_box(bench: Bench) -> Box:
+    """The (unopened) box the bench names; use it as a context manager."""
+    name = bench.box.get("backend", "can")
+    if not isinstance(name, str):
+        raise BenchError(f"{bench.source}: key 'box.backend': expected a string, got {name!r}")
+    return factory(name, bench.source)(bench)
+
+
+# ---------------------------------------------------------------- the can backend
+def can_box(bench: Bench) -> Box:
+    """The registry factory of backend ``can``, with the bench's emulator if it names one."""
+    cfg = box_config(bench)
+    peer: Peer | None = None
+    companion: AbstractContextManager[object] | None = None
+    run = bench.emulator.get("run", "inprocess") if bench.emulator is not None else None
+    if run == "inprocess":
+        peer = node_for_bench(bench, cfg)
+    elif run == "process":
+        from drivers.emulator.process import EmulatorProcess, check_process_bus
+
+        check_process_bus(cfg)
+        companion = EmulatorProcess(emulator_command(bench.source), bench.source)
+    return CanBox(cfg, bench.limits.safe_v, peer=peer, companion=companion)
+
+
+def node_for_bench(bench: Bench, cfg: BoxConfig) -> EmulatorNode:
+    """The emulator node of a bench: its ``emulator:`` physics behind its ``box:`` protocol."""
+    from drivers.emulator.stage import StageModel
+    from hil.loop.emulatorconfig import emulator_config
+
+    if bench.emulator is None:
+        raise LinkError(f"{bench.source}: this bench names no emulator")
+    ecfg = emulator_config(bench.emulator, bench.source, Path(bench.source).parent)
+    stage = StageModel(ecfg, bench.ts_s)
+    full = (1 << cfg.dac.bits) - 1
+    span = cfg.dac.max_v - cfg.dac.min_v
+    initial = int(min(max(round((bench.limits.safe_v - cfg.dac.min_v) / span * full), 0), full))
+    return EmulatorNode(cfg, stage, ecfg.faults, initial_code=initial)
+
+
+# ---------------------------------------------------------------- the emulator as a process
+def emulator_command(bench_path: str | Path) -> list[str]:
+    """The command line of ``hil emulator --bench FILE`` with this interpreter."""
+    return [sys.executable, "-c", _HIL_MAIN, "emulator", "--bench", str(bench_path)]
+
+
+def serve_bench(bench_path: Path) -> int:
+    """``hil emulator``: load the bench, serve its emulator node, stop on SIGINT/SIGTERM."""
+    import signal
+
+    from drivers.emulator.process import check_process_bus, serve
+    from hil.loop.bench import load_bench
+
+    bench = load_bench(bench_path)
+    cfg = box_config(bench)
+    check_process_bus(cfg)
+    node = node_for_bench(bench, cfg)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        counts = serve(node, stop, lambda line: print(line, flush=True))
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    print(f"emulator stopped after {counts['cycles']} cycles ({counts['bad']} bad frames)",
+          flush=True)
+    return 0

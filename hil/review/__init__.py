@@ -1,0 +1,1 @@
+"""Review from the MCAP file alone: metrics, reports, comparisons and run figures."""
