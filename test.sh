@@ -4,7 +4,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 bash "$root/scripts/ensure-venv.sh"
 cd "$root"
-"$root/.venv/bin/ruff" check hil drivers tests benchmarks
+"$root/.venv/bin/ruff" check hil drivers tests benchmarks examples
 "$root/.venv/bin/mypy"
 "$root/.venv/bin/lint-imports" --no-cache
 exec "$root/.venv/bin/pytest" "$@"

@@ -1,6 +1,6 @@
 # The paper's stage on the emulator running as a process of its own, on
 # python-can's udp_multicast interface (no kernel CAN support needed).
-# A box opened on this bench (drivers.open_box) starts `hil emulator --bench
+# A box opened on this bench (hil.loop.open_box) starts `hil emulator --bench
 # benches/emulated-udp.yaml` as a child process and stops it on close; the
 # emulator can also be started by hand with that command.
 # The UDP bus stands for no physical link (ideal link).

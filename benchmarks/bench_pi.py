@@ -17,7 +17,8 @@ from pathlib import Path
 
 from hil.cli import main
 from hil.design.designfile import load_design
-from hil.design.locus import best_in_region, continuous_model, margin_region
+from hil.design.locus import continuous_model, margin_region
+from hil.design.pi import best_in_region
 from hil.design.predict_ct import predict_continuous
 from hil.design.predict_dt import predict_discrete
 from hil.loop.bench import load_bench

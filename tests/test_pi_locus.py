@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from hil.design import locus
+from hil.design import locus, pi
 from hil.design.plant import Plant, load_plant
 from hil.design.predict_dt import BenchTiming, discrete_model
 from hil.errors import DesignError
@@ -178,7 +178,7 @@ def test_any_order_plant_two_resonances() -> None:
 
 def test_best_in_region_respects_peak_and_margins(model: locus.FreqModel) -> None:
     region = locus.margin_region(model, 6.0, 60.0)
-    c = locus.best_in_region(model, region, peak_db_max=1.0)
+    c = pi.best_in_region(model, region, peak_db_max=1.0)
     assert c.peak_db <= 1.0 + 1e-9
     m = locus.loop_margins(model, c.kp, c.ki)
     assert m.gm_db >= 6.0 - 1e-9 and m.pm_deg >= 60.0 - 1e-9

@@ -13,11 +13,10 @@ import numpy as np
 from hil import paper_values
 from hil.cli.output import clean, print_json
 from hil.design.designfile import Design, load_design
-from hil.design.locus import FreqModel, continuous_model, margin_region
-from hil.design.plant import Plant, load_plant
+from hil.design.plant import load_plant
 from hil.design.predict_ct import PREDICTION_KEYS
-from hil.design.predict_dt import BenchTiming, discrete_model, loop_predictions, loop_stable
-from hil.errors import ConfigError, DesignError
+from hil.design.predict_dt import BenchTiming, loop_predictions
+from hil.errors import ConfigError
 from hil.loop.bench import load_bench
 
 DEFAULT_BENCH = "benches/emulated.yaml"
@@ -38,19 +37,6 @@ def _default(rel: str) -> str:
 def _timing(bench_path: str | None) -> tuple[BenchTiming, str]:
     path = bench_path or _default(DEFAULT_BENCH)
     return load_bench(path).timing(), path
-
-
-def _stability(kind: str, plant: Plant, g: float, tau_s: float,
-               timing: BenchTiming) -> Any:
-    def stable(kp: float, ki: float) -> bool:
-        return loop_stable(kind, plant, g, tau_s, kp, ki, timing)
-    return stable
-
-
-def _model(kind: str, plant: Plant, g: float, tau_s: float, timing: BenchTiming) -> FreqModel:
-    if kind == "discrete":
-        return discrete_model(plant, g, tau_s, timing)
-    return continuous_model(plant, g, tau_s)
 
 
 def predictions(design: Design, timing: BenchTiming, bench_path: str) -> dict[str, Any]:
@@ -101,33 +87,13 @@ def cmd_pi(args: argparse.Namespace) -> int:
     if args.kp is not None and not (math.isfinite(args.kp) and math.isfinite(args.ki)):
         raise ConfigError(f"--kp and --ki: expected finite gains, got {args.kp:g}, {args.ki:g}")
     timing, bench_path = _timing(args.bench)
-    p, g, tau = design.plant, design.g, design.tau_s
-    model = _model(args.model, p, g, tau, timing)
-    region = margin_region(model, args.gm_db, args.pm_deg)
-    stab = _stability(args.model, p, g, tau, timing)
-    from hil.design.locus import best_in_region, inside
+    from hil.design.pi import design_pi
 
-    if args.kp is not None:
-        res = inside(args.kp, args.ki, region, model, stab)
-        if not res.ok:
-            raise DesignError(
-                f"{args.design}: (kp, ki) = ({args.kp:g}, {args.ki:g}) is not inside the "
-                f"{args.model} region GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg: "
-                f"locus test {'in' if res.in_region else 'out'}, GM {res.margins.gm_db:.2f} dB, "
-                f"PM {res.margins.pm_deg:.2f} deg, stable {res.stable}")
-        kp, ki, chosen = float(args.kp), float(args.ki), "given"
-        margins = res.margins
-    else:
-        c = best_in_region(model, region, args.peak_db, stab)
-        kp, ki, chosen, margins = c.kp, c.ki, "auto", c.margins
-    design.sections["pi"] = clean({
-        "kp": kp, "ki": ki, "gm_db_min": args.gm_db, "pm_deg_min": args.pm_deg,
-        "chosen_by": chosen, "model": args.model, "peak_db_max": args.peak_db,
-        "gm_db": margins.gm_db, "pm_deg": margins.pm_deg,
-        "region": {"w_c_hz": region.stability.w_c / (2 * np.pi),
-                   "gm_w_c_hz": region.gain.w_c / (2 * np.pi),
-                   "pm_w_c_hz": region.phase.w_c / (2 * np.pi)},
-    })
+    pi = design_pi(design.plant, design.g, design.tau_s, timing, gm_db=args.gm_db,
+                   pm_deg=args.pm_deg, peak_db_max=args.peak_db, model=args.model,
+                   kp=args.kp, ki=args.ki, source=str(args.design))
+    kp, ki, chosen, margins, region = pi.kp, pi.ki, pi.chosen_by, pi.margins, pi.region
+    design.sections["pi"] = clean(pi.to_section())
     design.sections["predictions"] = clean(predictions(design, timing, bench_path))
     design.save(args.design)
     if args.plot:

@@ -11,7 +11,7 @@ stable by the eigenvalues of the sampled closed loop *and* by the rightmost
 root of the continuous PI+DPF DDE (:func:`hil.design.roots.rightmost_roots`).
 
 Method: for a given ``(g, tau)`` the best ``(kp, ki)`` comes from the margin
-regions of the discrete loci (:func:`hil.design.locus.best_point`, vectorised). The
+regions of the discrete loci (:func:`hil.design.pi.best_point`, vectorised). The
 outer ``(g, tau)`` search is a coarse grid (``log g`` by ``tau``), then
 Nelder-Mead from the best grid points in the same coordinates, then a final
 check of the winner on the full-resolution models.
@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from hil.design.locus import Choice, best_point, margin_region, ripple_db
+from hil.design.locus import margin_region, ripple_db
+from hil.design.pi import Choice, best_point
 from hil.design.plant import Plant
 from hil.design.predict_ct import predict_continuous
 from hil.design.predict_dt import (
