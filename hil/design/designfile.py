@@ -29,7 +29,19 @@ from hil.errors import ConfigError
 
 @dataclass
 class Design:
-    """A design file in memory: the plant plus free-form sections."""
+    """A design file in memory: the plant plus free-form sections.
+
+    Attributes
+    ----------
+    plant : Plant
+        The stage model the design is for (the file's ``plant`` key).
+    sections : dict
+        The file's other top-level sections (``target``, ``dpf``, ``pi``,
+        ``predictions``, ...), as plain data; ``kind``, ``software``, ``created_utc``
+        and ``plant`` are written by :meth:`to_dict`, not kept here.
+    source : str
+        Where the design came from or was last saved to, named in errors.
+    """
 
     plant: Plant
     sections: dict[str, Any] = field(default_factory=dict)
@@ -102,7 +114,29 @@ class Design:
 
 
 def load_design(path: str | Path) -> Design:
-    """Read a design file; the plant inside it is validated like a plant file."""
+    """Read a design file; the plant inside it is validated like a plant file.
+
+    Parameters
+    ----------
+    path : str or Path
+        YAML design file.
+
+    Returns
+    -------
+    Design
+        Its plant, every top-level section but ``kind``, ``software``, ``created_utc``
+        and ``plant``, and ``source = str(path)``.
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be read or is not valid YAML, its top level is not a
+        mapping, ``kind`` is given and is not ``hil-design``, the ``plant`` key is
+        missing, or ``dpf`` or ``pi`` is neither a mapping nor null.
+    PlantError
+        When the ``plant`` mapping is not a valid plant (see
+        :func:`~hil.design.plant.load_plant`).
+    """
     p = Path(path)
     data = yamlio.load_file(p)
     sec = yamlio.Section(data, str(p))

@@ -43,7 +43,34 @@ from hil.errors import DesignError
 
 @dataclass(frozen=True)
 class JointSpec:
-    """Constraints and search settings of the joint design."""
+    """Constraints and search settings of the joint design.
+
+    Attributes
+    ----------
+    gm_db : float
+        Smallest gain margin of the discrete loop gain, dB, on every plant.
+    pm_deg : float
+        Smallest phase margin of the discrete loop gain, deg, on every plant.
+    peak_db : float
+        Largest closed-loop peak ``max |T|`` and passband ripple, dB, on every plant.
+    g_range : tuple of float
+        ``(lo, hi)`` of the DPF gain searched (V/V, ``0 < lo < hi``; log-spaced grid).
+    tau_samples : tuple of float
+        ``(lo, hi)`` of the DPF delay searched, in samples (multiples of ``Ts``).
+    grid : tuple of int
+        Coarse grid size: ``(points in g, points in tau)``.
+    starts : int
+        How many of the best grid points Nelder-Mead starts from.
+    max_evals : int
+        Function evaluations per Nelder-Mead run (``maxfev``).
+    freq_points : int
+        Frequency grid points of the discrete models during the search (the final
+        check uses 4000).
+    pi_grid : int
+        Grid points per axis of the ``(kp, ki)`` search (:func:`hil.design.pi.best_point`).
+    pi_rounds : int
+        Grid passes of the ``(kp, ki)`` search (the first plus zooms).
+    """
 
     gm_db: float = 6.0
     pm_deg: float = 60.0
@@ -60,7 +87,32 @@ class JointSpec:
 
 @dataclass
 class JointResult:
-    """The joint design and its evidence."""
+    """The joint design and its evidence.
+
+    Attributes
+    ----------
+    g, tau_s : float
+        The DPF gain (V/V) and delay (s).
+    kp, ki : float
+        The PI gains (``ki`` in 1/s).
+    bandwidth_hz : float
+        Smallest discrete-time -3 dB bandwidth over the plants, Hz.
+    per_plant : list of dict
+        Per plant: ``plant`` (name), ``discrete`` and ``continuous`` (the predictions
+        of :func:`~hil.design.predict_dt.predict_discrete` and
+        :func:`~hil.design.predict_ct.predict_continuous`) and ``discrete_ripple_db``
+        (passband ripple of the discrete ``|T|``, dB).
+    active : list of str
+        The constraints that are (nearly) active, e.g. ``"GM 6.02 dB on stage-paper"``.
+    evaluations : int
+        Distinct ``(g, tau)`` points whose PI was tuned during the search.
+    seconds : float
+        Wall-clock time of the design, s.
+    baseline : dict
+        The ``baseline`` design given to :func:`joint_design` with its ``discrete``
+        predictions on the first plant and ``ratio`` (our bandwidth over its);
+        empty when none was given.
+    """
 
     g: float
     tau_s: float

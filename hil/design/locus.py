@@ -127,9 +127,17 @@ def continuous_model(plant: Plant, g: float = 0.0, tau_s: float = 0.0,
     plant : Plant
         The stage model ``G``.
     g, tau_s : float
-        DPF gain and delay (``g = 0``: PI alone).
+        DPF gain (V/V) and delay (s); ``g = 0``: PI alone.
     n : int
         Grid points.
+
+    Returns
+    -------
+    FreqModel
+        Kind ``"continuous"``: ``P(j w) = G / (1 - G F)`` (eq. 19) and ``I = 1/(j w)`` on
+        ``n`` log-spaced frequencies from ``1e-4 w_ref`` to ``1e3 w_ref`` rad/s, where
+        ``w_ref`` (rad/s) is the plant's largest pole/zero modulus or ``1/tau_s``, whichever
+        is larger; ``info`` holds the plant name, ``g`` and ``tau_s``.
     """
     w_ref = reference_frequency(plant, tau_s)
     w = np.logspace(np.log10(w_ref) - 4, np.log10(w_ref) + 3, n)
@@ -153,6 +161,24 @@ class Margins:
     nearest to 0 dB, ``pm_deg`` is ``180 + arg L`` at the gain crossover
     (``|L| = 1``) with the smallest ``|PM|``; ``inf`` when there is none.
     All crossings are kept in ``phase_crossings`` / ``gain_crossings``.
+
+    Attributes
+    ----------
+    gm_db : float
+        Gain margin, dB, at the phase crossover nearest to 0 dB; ``inf`` when there is
+        no phase crossover (for a discrete loop, Nyquist counts as one when ``Re L < 0``
+        there).
+    w_pc : float
+        Frequency of that phase crossover, rad/s; ``nan`` when there is none.
+    pm_deg : float
+        Phase margin, deg, wrapped to ``(-180, 180]``, at the gain crossover with the
+        smallest ``|PM|``; ``inf`` when there is no gain crossover.
+    w_gc : float
+        Frequency of that gain crossover, rad/s; ``nan`` when there is none.
+    phase_crossings : tuple of (float, float)
+        Every phase crossover as ``(w, gm_db)``: rad/s and dB, in increasing ``w``.
+    gain_crossings : tuple of (float, float)
+        Every gain crossover as ``(w, pm_deg)``: rad/s and deg, in increasing ``w``.
     """
 
     gm_db: float
@@ -229,6 +255,21 @@ def bandwidth(model: FreqModel, kp: float, ki: float) -> float:
     """-3 dB bandwidth of ``T = L / (1 + L)``, rad/s: the first ``w`` with ``|T| < 10^(-3/20)``.
 
     Returns ``model.w_max`` when ``|T|`` stays above -3 dB over the whole grid.
+
+    Parameters
+    ----------
+    model : FreqModel
+        Continuous or discrete outer loop.
+    kp, ki : float
+        PI gains (``ki`` in 1/s).
+
+    Returns
+    -------
+    float
+        The bandwidth in rad/s (not Hz: divide by ``2 pi`` for Hz), refined by Brent's
+        method between the two grid points around the crossing; ``model.w_max``
+        (rad/s; Nyquist ``pi / Ts`` for a discrete model) when ``|T|`` never drops
+        below -3 dB, the grid's lowest frequency when it is already below there.
     """
     w = model.w_grid
     mag = np.abs(model.closed(kp, ki))
@@ -414,7 +455,21 @@ def locus_curve(model: FreqModel, a: float = 1.0, phi_rad: float = 0.0,
 
 @dataclass(frozen=True)
 class Region:
-    """The (kp, ki) region with ``GM >= gm_db`` and ``PM >= pm_deg`` (Fig. 8)."""
+    """The (kp, ki) region with ``GM >= gm_db`` and ``PM >= pm_deg`` (Fig. 8).
+
+    Attributes
+    ----------
+    gm_db : float
+        Gain margin asked for, dB.
+    pm_deg : float
+        Phase margin asked for, deg.
+    stability : Curve
+        Stability boundary locus, tester ``(A, phi) = (1, 0)``.
+    gain : Curve
+        Gain margin locus, tester ``A = 10^(gm_db/20)``, ``phi = 0``.
+    phase : Curve
+        Phase margin locus, tester ``A = 1``, ``phi = pm_deg``.
+    """
 
     gm_db: float
     pm_deg: float
@@ -451,6 +506,18 @@ def margin_region(model: FreqModel, gm_db: float = 6.0, pm_deg: float = 60.0,
         Phase margin asked for, degrees (tester ``A = 1``, ``phi = pm_deg``).
     n : int
         Points per locus.
+
+    Returns
+    -------
+    Region
+        The three loci (stability, gain margin, phase margin) on ``model``, each on
+        ``(0, w_c]`` and closed along ``ki = 0``, with the margins asked for.
+
+    Raises
+    ------
+    DesignError
+        When ``gm_db < 0`` or ``pm_deg`` is outside ``[0, 180)``, or when the outer
+        plant's phase never reaches a locus's critical phase (no critical frequency).
     """
     if not (gm_db >= 0 and 0 <= pm_deg < 180):
         raise DesignError(f"margins: expected gm_db >= 0 and 0 <= pm_deg < 180, got "

@@ -59,10 +59,34 @@ def best_in_region(model: FreqModel, region: Region, peak_db_max: float = 1.0,
     margins, optional stability) until one passes; the search then zooms
     around it ``rounds`` times. See :func:`best_point` for several loops at once.
 
+    Parameters
+    ----------
+    model : FreqModel
+        The outer loop (continuous or discrete) the region was drawn for.
+    region : Region
+        From :func:`~hil.design.locus.margin_region` on ``model``.
+    peak_db_max : float
+        Largest closed-loop peak ``max |T|`` and passband ripple, dB.
+    stability : callable, optional
+        ``stability(kp, ki) -> bool``, confirms a candidate (rightmost root or
+        eigenvalues); default none.
+    n : int
+        Grid points per axis (``n`` by ``n`` over the bounding box, then around the best).
+    rounds : int
+        Grid passes: the first over the region's bounding box, each later one zoomed
+        around the best point so far.
+
+    Returns
+    -------
+    Choice
+        ``kp``, ``ki`` (1/s), ``bandwidth_hz`` (-3 dB bandwidth of ``T``, Hz),
+        ``peak_db`` (``max |T|``, dB), ``margins`` (computed on the loop gain itself)
+        and ``evaluated`` (grid points scored).
+
     Raises
     ------
     DesignError
-        When no point of the region meets the peak limit.
+        When no point of the region meets the peak limit (or the region is empty).
     """
     return best_point([(model, region)], peak_db_max, stability, n, rounds)
 

@@ -251,5 +251,17 @@ def load_plant(path: str | Path) -> Plant:
 
 
 def save_plant(plant: Plant, path: str | Path) -> None:
-    """Write a plant file that :func:`load_plant` reads back to the same plant."""
+    """Write a plant file that :func:`load_plant` reads back to the same plant.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant to write (:meth:`Plant.to_dict`).
+    path : str or Path
+        The YAML file to write; replaced if it exists, its folder must exist.
+
+    Returns
+    -------
+    None
+    """
     Path(path).write_text(yamlio.dump(plant.to_dict()), encoding="utf-8")

@@ -238,6 +238,15 @@ def predict_continuous(plant: Plant, g: float, tau_s: float, kp: float,
                        ki: float) -> dict[str, Any]:
     """The nine predicted figures of the continuous loop.
 
+    Parameters
+    ----------
+    plant : Plant
+        The stage model ``G``.
+    g, tau_s : float
+        DPF gain (V/V) and delay (s); ``g = 0``: PI alone.
+    kp, ki : float
+        PI gains (``ki`` in 1/s).
+
     Returns
     -------
     dict
@@ -245,6 +254,12 @@ def predict_continuous(plant: Plant, g: float, tau_s: float, kp: float,
         (exact, frequency domain), ``rise_s``, ``settling_s``, ``overshoot_pct``
         (exponential integrator; None when unstable), ``stable`` and
         ``spectral_abscissa`` (1/s, rightmost root's real part).
+
+    Raises
+    ------
+    DesignError
+        When the plant is biproper and ``g != 0`` or ``kp != 0``, or the loop is
+        ill-posed (``1 + kp D = 0``), see :func:`closed_loop_dde`.
     """
     model = continuous_model(plant, g, tau_s)
     m = loop_margins(model, kp, ki)

@@ -51,7 +51,19 @@ from hil.design.predict_ct import (
 
 @dataclass(frozen=True)
 class BenchTiming:
-    """What of the bench file the discrete prediction uses (:meth:`hil.loop.bench.Bench.timing`)."""
+    """What of the bench file the discrete prediction uses (:meth:`hil.loop.bench.Bench.timing`).
+
+    Attributes
+    ----------
+    ts_s : float
+        Sample period ``Ts``, s (the bench's ``ts_s``).
+    interp_order : int
+        Lagrange order of the DPF's fractional delay (the bench's ``dpf_interp_order``;
+        1 = linear interpolation), see :func:`hil.design.fracdelay.delay_taps`.
+    link_delay_samples : int
+        Whole samples of link delay (``box.link.delay_samples``), on top of the one
+        sample of computation delay.
+    """
 
     ts_s: float
     interp_order: int = 1
@@ -121,6 +133,35 @@ def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
 
     ``P(z) = Gd / (1 - Gd Fd)`` with ``Gd = z^-(1+d) G_zoh(z)`` and
     ``Fd = g (1 - sum_i taps[i] z^-(first+i))``; ``I(z) = Ts/2 (z+1)/(z-1)``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The stage model ``G``.
+    g, tau_s : float
+        DPF gain (V/V) and delay (s); ``g = 0``: PI alone (no DPF taps).
+    timing : BenchTiming
+        The bench's sample period, DPF interpolation order and link delay.
+    n : int
+        Grid points, log-spaced up to the Nyquist frequency ``pi / Ts``.
+    zd : Zoh, optional
+        The plant's ZOH discretisation at ``timing.ts_s`` if already computed
+        (default: computed here).
+
+    Returns
+    -------
+    FreqModel
+        Kind ``"discrete"`` with ``ts_s = timing.ts_s``: ``P`` and ``I`` at
+        ``z = e^{j w Ts}`` on ``n`` frequencies (rad/s) from
+        ``min(1e-4 w_ref, 1e-5 pi / Ts)`` to ``pi / Ts`` (``w_ref`` as in
+        :func:`~hil.design.locus.continuous_model`); ``info`` holds the plant name,
+        ``g``, ``tau_s``, ``ts_s``, the interpolation order, the link delay and the taps.
+
+    Raises
+    ------
+    DesignError
+        When ``g != 0`` and the DPF taps cannot be built: ``tau_s < 0``, a sample
+        period that is not > 0, or an interpolation order < 1.
     """
     ts = timing.ts_s
     zd = zd if zd is not None else zoh(plant, ts)
@@ -254,7 +295,39 @@ def discrete_abscissa(rho: float, ts_s: float) -> float:
 def loop_stable(kind: str, plant: Plant, g: float, tau_s: float, kp: float, ki: float,
                 timing: BenchTiming, zd: Zoh | None = None) -> bool:
     """Whether the PI+DPF loop is stable: ``kind`` ``discrete`` (the sampled loop,
-    ``max |eig| < 1``) or ``continuous`` (rightmost root of the DDE, ``Re < 0``)."""
+    ``max |eig| < 1``) or ``continuous`` (rightmost root of the DDE, ``Re < 0``).
+
+    Parameters
+    ----------
+    kind : {"discrete", "continuous"}
+        Which loop to check; any value other than ``"discrete"`` checks the
+        continuous loop.
+    plant : Plant
+        The stage model ``G``.
+    g, tau_s : float
+        DPF gain (V/V) and delay (s); ``g = 0``: PI alone.
+    kp, ki : float
+        PI gains (``ki`` in 1/s).
+    timing : BenchTiming
+        The bench's timing (used by ``"discrete"`` only).
+    zd : Zoh, optional
+        The plant's ZOH discretisation at ``timing.ts_s`` if already computed
+        (``"discrete"`` only; default: computed here).
+
+    Returns
+    -------
+    bool
+        ``True`` when the spectral radius of the sampled closed loop is < 1
+        (``"discrete"``), or when the real part of the DDE's rightmost root is < 0
+        (continuous).
+
+    Raises
+    ------
+    DesignError
+        Discrete: when the DPF taps cannot be built (see :func:`discrete_model`).
+        Continuous: when the plant is biproper and ``g != 0`` or ``kp != 0``, or the
+        loop is ill-posed (``1 + kp D = 0``).
+    """
     if kind == "discrete":
         return closed_loop(plant, g, tau_s, kp, ki, timing, zd).spectral_radius() < 1.0
     return spectral_abscissa(closed_loop_dde(plant, g, tau_s, kp, ki)) < 0.0
@@ -279,6 +352,17 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
                      timing: BenchTiming) -> dict[str, Any]:
     """The nine predicted figures of the sampled loop.
 
+    Parameters
+    ----------
+    plant : Plant
+        The stage model ``G``.
+    g, tau_s : float
+        DPF gain (V/V) and delay (s); ``g = 0``: PI alone.
+    kp, ki : float
+        PI gains (``ki`` in 1/s).
+    timing : BenchTiming
+        The bench's sample period, DPF interpolation order and link delay.
+
     Returns
     -------
     dict
@@ -287,6 +371,11 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
         ``settling_s``, ``overshoot_pct`` (from the simulated recurrence; None when
         unstable), ``stable`` (``max |eig| < 1``) and ``spectral_abscissa``
         (``ln max |eig| / Ts``, 1/s, the continuous-equivalent decay rate).
+
+    Raises
+    ------
+    DesignError
+        When the DPF taps cannot be built (see :func:`discrete_model`).
     """
     model = discrete_model(plant, g, tau_s, timing)
     cl = closed_loop(plant, g, tau_s, kp, ki, timing)
@@ -313,12 +402,30 @@ def loop_predictions(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
                      timing: BenchTiming, bench_file: str) -> dict[str, Any]:
     """What a design file's ``predictions`` section holds.
 
+    Parameters
+    ----------
+    plant : Plant
+        The stage model ``G``.
+    g, tau_s : float
+        DPF gain (V/V) and delay (s); ``g = 0``: PI alone.
+    kp, ki : float
+        PI gains (``ki`` in 1/s).
+    timing : BenchTiming
+        The bench's timing, for the discrete loop.
+    bench_file : str
+        The bench file's name, recorded as ``bench.file``.
+
     Returns
     -------
     dict
         ``{"continuous": {...}, "discrete": {...}, "bench": {...}}``: the figures of
         :func:`hil.design.predict_ct.predict_continuous` and :func:`predict_discrete` (keys
         ``PREDICTION_KEYS``) and the bench timing the discrete loop was predicted for.
+
+    Raises
+    ------
+    DesignError
+        As :func:`hil.design.predict_ct.predict_continuous` and :func:`predict_discrete`.
     """
     ct = predict_continuous(plant, g, tau_s, kp, ki)
     dt = predict_discrete(plant, g, tau_s, kp, ki, timing)

@@ -150,7 +150,25 @@ def move_resonance(plant: Plant, scale: float, name: str | None = None) -> Plant
 
 
 def loaded_plant(plant: Plant) -> Plant:
-    """The paper's loaded stage: resonance scaled by 1415 / 1616."""
+    """The paper's loaded stage: resonance scaled by 1415 / 1616.
+
+    Parameters
+    ----------
+    plant : Plant
+        The nominal (unloaded) plant.
+
+    Returns
+    -------
+    Plant
+        Named ``stage-loaded``: the resonance's natural frequency scaled by
+        ``1415 / 1616`` (Hz / Hz) with its damping ratio, the other poles, the zeros
+        and ``G(0)`` kept (see :func:`move_resonance`).
+
+    Raises
+    ------
+    DesignError
+        When the plant has no complex pole pair, or ``G(0) = 0``.
+    """
     return move_resonance(plant, PAPER_LOADED_HZ / PAPER_UNLOADED_HZ, name="stage-loaded")
 
 
