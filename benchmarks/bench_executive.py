@@ -28,13 +28,14 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from exec_support import bench, paper_design  # type: ignore[import-not-found]  # noqa: E402
 
-import hil.loop.executive as hx  # noqa: E402
+import hil.loop.pacing as hx  # noqa: E402
 from hil.log.reader import read_run  # noqa: E402
 from hil.log.recorder import Recorder, read_messages  # noqa: E402
 from hil.loop import boxes  # noqa: E402
 from hil.loop.controllers import make_controller  # noqa: E402
-from hil.loop.executive import SWITCH_INTERVAL_S, run  # noqa: E402
+from hil.loop.executive import run  # noqa: E402
 from hil.loop.experiments import make  # noqa: E402
+from hil.loop.pacing import SWITCH_INTERVAL_S  # noqa: E402
 
 N = 100_000
 

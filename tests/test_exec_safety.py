@@ -161,17 +161,17 @@ def test_realtime_bench_keys_checked(tmp_path: Path) -> None:
 
 
 def test_realtime_timer_slack_set_and_restored(tmp_path: Path) -> None:
-    import hil.loop.executive as ex
-    before = ex._timer_slack(None)
+    import hil.loop.pacing as ex
+    before = ex.timer_slack(None)
     if before is None:
         pytest.skip("no prctl timer slack here")
     seen: list[int | None] = []
     b = bench(tmp_path, pacing="realtime", ts_s=2e-4)
     res = run(b, paper_design(), make("hold", {"duration_s": 0.05}), "pi",
-              out=tmp_path / "rt.mcap", progress=lambda f: seen.append(ex._timer_slack(None)))
+              out=tmp_path / "rt.mcap", progress=lambda f: seen.append(ex.timer_slack(None)))
     assert res.exit_code == 0
     assert seen == [ex.TIMER_SLACK_NS]      # progress(1.0): at the loop's end, still inside
-    assert ex._timer_slack(None) == before
+    assert ex.timer_slack(None) == before
 
 
 def test_link_budget_refuses_unless_forced(tmp_path: Path) -> None:

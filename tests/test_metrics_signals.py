@@ -12,14 +12,8 @@ from scipy import signal
 
 from hil.errors import LogError
 from hil.log.reader import read_run
-from hil.review.metrics import (
-    best_shift,
-    h1_estimate,
-    hysteresis_width,
-    run_metrics,
-    step_response,
-    timing_stats,
-)
+from hil.review.metrics import run_metrics, timing_stats
+from hil.review.signals import best_shift, h1_estimate, hysteresis_width, step_response
 
 FS = 20_000.0
 
@@ -187,7 +181,7 @@ def test_fractional_period_uses_the_logged_reference(tmp_path: Path) -> None:
 
 def test_periodic_and_direct_searches_agree() -> None:
     """The two implementations of eq. (28) on the same lagged, distorted signal."""
-    from hil.review.metrics import best_shift_direct
+    from hil.review.signals import best_shift_direct
 
     p = 400
     rng = np.random.default_rng(11)

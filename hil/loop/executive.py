@@ -29,20 +29,14 @@ before the first step: 2 bad input, 3 link budget refused or box unreachable.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import dataclasses
 import datetime as _dt
-import gc
 import json
 import math
-import os
-import signal
 import socket
 import subprocess
-import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,6 +47,7 @@ from hil import __version__, yamlio
 from hil.design.designfile import Design
 from hil.log.recorder import ERROR, INFO, WARNING, Recorder
 from hil.log.schema import LoopFlags
+from hil.loop import pacing
 from hil.loop.bench import Bench
 from hil.loop.boxconfig import box_config
 from hil.loop.boxes import open_box
@@ -60,18 +55,6 @@ from hil.loop.controllers import Controller, make_controller
 from hil.loop.experiments import Experiment
 from hil.loop.safety import MESSAGES, Limiter, SampleGuard, StopReason, stop_ramp
 
-#: real time: with more than this to a deadline, sleep (a blocking sleep also keeps a
-#: SCHED_FIFO thread under the kernel's RT throttling, 95 % of each second) ...
-SLEEP_MIN_NS = 25_000
-#: ... for the time left minus this (a sleep overshoots by ~25 us on this VM), then spin
-SLEEP_MARGIN_NS = 22_000
-#: real time: the interpreter's thread switch interval during the loop, s (default 5 ms:
-#: the recorder's writer thread could otherwise hold the GIL for 5 ms)
-SWITCH_INTERVAL_S = 2e-5
-#: real time: the loop thread's timer slack, ns (the kernel's default is 50 us)
-TIMER_SLACK_NS = 1
-#: real time: the first deadline is this long after the loop is ready
-LEAD_NS = 2_000_000
 #: heartbeat checked every this many steps (100 ms at 20 kHz; off the chunk boundary)
 HEALTH_EVERY = 2000
 #: progress reported every this many steps
@@ -157,93 +140,6 @@ def _file_text(source: str, fallback: Any) -> bytes:
     return yamlio.dump(fallback).encode()
 
 
-_PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
-
-
-def _timer_slack(ns: int | None) -> int | None:
-    """Set the calling thread's timer slack (Linux ``prctl``; None: read only); returns the
-    old value, or None where there is no ``prctl``."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        old = int(libc.prctl(_PR_GET_TIMERSLACK, 0, 0, 0, 0))
-        if old < 0:
-            return None
-        if ns is not None:
-            libc.prctl(_PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0)
-    except (OSError, AttributeError):
-        return None
-    return old
-
-
-@contextlib.contextmanager
-def _realtime_sched(priority: int, rec: Recorder) -> Iterator[None]:
-    """SCHED_FIFO at ``priority`` for the calling thread (if > 0 and allowed), a short
-    thread switch interval and a timer slack of 1 ns; all restored on exit.
-
-    Without the slack, a normal thread's short sleep ends up to 50 us late (the kernel's
-    default slack): 44 % overruns at 20 kHz under normal scheduling, 2 % with it."""
-    old_switch = sys.getswitchinterval()
-    old_slack = _timer_slack(TIMER_SLACK_NS)
-    old: tuple[int, os.sched_param] | None = None
-    if priority > 0:
-        try:
-            old = (os.sched_getscheduler(0), os.sched_getparam(0))
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            rec.event(INFO, f"real time: loop thread SCHED_FIFO priority {priority}")
-        except (OSError, AttributeError) as exc:
-            old = None
-            rec.event(WARNING, f"real time: SCHED_FIFO priority {priority} refused ({exc});"
-                               " running at normal priority")
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
-    try:
-        yield
-    finally:
-        sys.setswitchinterval(old_switch)
-        if old_slack is not None:
-            _timer_slack(old_slack)
-        if old is not None:
-            with contextlib.suppress(OSError):
-                os.sched_setscheduler(0, old[0], old[1])
-
-
-@contextlib.contextmanager
-def _gc_paused() -> Iterator[None]:
-    was = gc.isenabled()
-    gc.collect()
-    gc.freeze()
-    gc.disable()
-    try:
-        yield
-    finally:
-        gc.unfreeze()
-        if was:
-            gc.enable()
-
-
-class _Signals:
-    """SIGINT/SIGTERM -> a flag the loop polls (only where handlers can be set)."""
-
-    def __init__(self) -> None:
-        self.got: list[StopReason] = []
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _Signals:
-        if threading.current_thread() is threading.main_thread():
-            for sig, reason in ((signal.SIGINT, StopReason.INTERRUPTED),
-                                (signal.SIGTERM, StopReason.TERMINATED)):
-                self._old[sig] = signal.signal(sig, self._handler(reason))
-        return self
-
-    def _handler(self, reason: StopReason) -> Callable[[int, Any], None]:
-        def h(signum: int, frame: Any) -> None:
-            self.got.append(reason)
-        return h
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-
 # ---------------------------------------------------------------- the run
 def run(
     bench: Bench, design: Design, experiment: Experiment, controller: str,
@@ -310,7 +206,7 @@ def run(
                            writer_priority=max(prio - 1, 1) if prio else 0)
     else:
         rec_ctx = Recorder(path, start_unix_ns, ts_ns)
-    with _Signals() as sigs, rec_ctx as rec:
+    with pacing.Signals() as sigs, rec_ctx as rec:
         rec.metadata("hil.run", meta)
         rec.attachment("design.yaml", "application/yaml",
                        _file_text(design.source, design.to_dict()))
@@ -321,7 +217,7 @@ def run(
         t_wall = time.perf_counter()
         try:
             rt_ctx: contextlib.AbstractContextManager[None] = (
-                _realtime_sched(bench.realtime.priority, rec) if bench.pacing == "realtime"
+                pacing.realtime_sched(bench.realtime.priority, rec) if bench.pacing == "realtime"
                 else contextlib.nullcontext())
             with the_box as bx, rt_ctx:
                 res = _loop(bx, bench, ctrl, r_um, sens, rec, sigs, progress)
@@ -360,7 +256,7 @@ class _LoopOut:
 
 
 def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
-          sens: float, rec: Recorder, sigs: _Signals,
+          sens: float, rec: Recorder, sigs: pacing.Signals,
           progress: Callable[[float], None] | None) -> _LoopOut:
     ts = bench.ts_s
     lim = bench.limits
@@ -392,14 +288,14 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
     warned_over = False
     primed = False                # the controller is reset to the first good sample
     k = 0
-    with _gc_paused():
-        t0 = mono() + LEAD_NS
+    with pacing.gc_paused():
+        t0 = mono() + pacing.LEAD_NS
         while k < n:
             if realtime:
                 deadline = t0 + k * ts_ns
                 rem = deadline - mono()
-                if rem > SLEEP_MIN_NS:
-                    sleep((rem - SLEEP_MARGIN_NS) * 1e-9)
+                if rem > pacing.SLEEP_MIN_NS:
+                    sleep((rem - pacing.SLEEP_MARGIN_NS) * 1e-9)
                 while mono() < deadline:
                     pass
                 t_start = mono()

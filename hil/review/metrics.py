@@ -1,4 +1,8 @@
-"""The paper's metrics (section IV), vectorised, from a run's signals alone.
+"""The paper's metrics (section IV) of one run, from its log alone.
+
+The array-level computations are in :mod:`hil.review.signals`; this module
+picks the window, the reference and the measured signal of a run and applies
+them:
 
 * Tracking (eqs. 26-28): e_m and e_rms after the best shift k*, k searched over
   [0, T/Ts], over the whole periods of the measured window t >= t_start_s.
@@ -16,181 +20,26 @@ returns plain JSON-able data.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy import signal
 
 from hil.errors import LogError
 from hil.log.reader import Run
 from hil.log.schema import LoopFlags
+from hil.review.signals import (
+    FreqResponse,
+    Hysteresis,
+    Step,
+    Tracking,
+    best_shift,
+    best_shift_direct,
+    h1_estimate,
+    hysteresis_width,
+    step_response,
+)
 from hil.yamlio import check_number
-
-_BLOCK = 1 << 21  # elements per vectorised block of the shift search
-
-
-@dataclass(frozen=True)
-class Tracking:
-    """Eqs. (26)-(28) over ``periods`` whole periods of ``period_samples`` samples."""
-
-    k_star: int
-    shift_s: float
-    e_m_pct: float
-    e_rms_pct: float
-    e_m_unshifted_pct: float
-    periods: int
-    period_samples: int
-    pp: float
-
-
-@dataclass(frozen=True)
-class FreqResponse:
-    """H1 estimate of r -> y and its -3 dB bandwidth."""
-
-    f_hz: np.ndarray
-    h: np.ndarray
-    coherence: np.ndarray
-    ref_gain: float
-    bandwidth_hz: float | None
-    peak_db: float
-    band_hz: tuple[float, float]
-    nperseg: int
-
-    def summary(self) -> dict[str, Any]:
-        """JSON-able figures (no arrays)."""
-        coh_bw = None
-        if self.bandwidth_hz is not None:
-            coh_bw = float(np.interp(self.bandwidth_hz, self.f_hz, self.coherence))
-        return {"bandwidth_hz": self.bandwidth_hz, "peak_db": self.peak_db,
-                "ref_db": 20 * math.log10(self.ref_gain), "coherence_at_bw": coh_bw,
-                "band_hz": list(self.band_hz), "nperseg": self.nperseg,
-                "resolution_hz": float(self.f_hz[1] - self.f_hz[0])}
-
-
-@dataclass(frozen=True)
-class Step:
-    """Step response figures; times from the step instant."""
-
-    step: float
-    y0: float
-    y_final: float
-    rise_s: float | None
-    settling_s: float | None
-    overshoot_pct: float
-
-
-@dataclass(frozen=True)
-class Hysteresis:
-    """Hysteresis width of the loop y(x)."""
-
-    h: float
-    H: float
-    width_pct: float
-    x_grid: np.ndarray
-    y_rise: np.ndarray
-    y_fall: np.ndarray
-
-    def summary(self) -> dict[str, float]:
-        """JSON-able figures."""
-        return {"h_um": self.h, "H_um": self.H, "width_pct": self.width_pct}
-
-
-# --------------------------------------------------------------------------- tracking
-
-
-def _max_err(rp: np.ndarray, ymax: np.ndarray, ymin: np.ndarray, ks: np.ndarray,
-             cols: np.ndarray) -> np.ndarray:
-    """max_j |y - r(j - k)| over the columns ``cols`` for each shift in ``ks``."""
-    p = rp.shape[0]
-    out = np.empty(ks.shape[0])
-    step = max(1, _BLOCK // max(1, cols.shape[0]))
-    hi, lo = ymax[cols], ymin[cols]
-    for i in range(0, ks.shape[0], step):
-        kb = ks[i: i + step]
-        c = rp[(cols[None, :] - kb[:, None]) % p]
-        out[i: i + step] = np.maximum(hi[None, :] - c, c - lo[None, :]).max(axis=1)
-    return out
-
-
-def _search(rp: np.ndarray, ymax: np.ndarray, ymin: np.ndarray) -> int:
-    """Exact argmin over k in [0, P] of the max error, by bounds on column subsets.
-
-    The maximum over every s-th phase is a lower bound of the true maximum; a shift
-    whose bound exceeds the best exact value found cannot win. The survivors are
-    bounded again on 8x more phases, until few remain; those are evaluated exactly.
-    """
-    p = rp.shape[0]
-    cols = np.arange(p)
-    cand = np.arange(p + 1)
-    stride = max(1, math.ceil((p + 1) * p / (_BLOCK // 8)))
-    best, k_best = math.inf, 0
-
-    def exact(ks: np.ndarray) -> None:
-        nonlocal best, k_best
-        ex = _max_err(rp, ymax, ymin, ks, cols)
-        for k, v in zip(ks.tolist(), ex.tolist(), strict=True):
-            if v < best or (v == best and k < k_best):
-                best, k_best = v, int(k)
-
-    while True:
-        lb = _max_err(rp, ymax, ymin, cand, cols[::stride])
-        exact(cand[np.argsort(lb, kind="stable")[:32]])
-        cand = cand[lb <= best]
-        if cand.shape[0] <= 64 or stride == 1:
-            exact(cand)
-            return k_best
-        stride = max(1, stride // 8)
-
-
-def best_shift(r: np.ndarray, y: np.ndarray, period_samples: int) -> Tracking:
-    """e_m, e_rms and k* of eqs. (26)-(28) over the whole periods of ``r``, ``y``.
-
-    Parameters
-    ----------
-    r, y : ndarray
-        Reference and measured position over the measured window (same units);
-        ``r`` is periodic with ``period_samples`` samples.
-    period_samples : int
-        T / Ts.
-
-    Notes
-    -----
-    The shifted reference r(t - k Ts) is taken from the periodic reference itself,
-    so it needs no sample before the window. Because r repeats, the maximum over all
-    periods reduces to the per-phase extremes of y, and the search over k in
-    [0, T/Ts] is exact: every k whose lower bound (the maximum over a subset of
-    phases) does not exceed the best exact value found is evaluated exactly.
-    Ties go to the smallest k.
-    """
-    p = int(period_samples)
-    if p < 2:
-        raise LogError(f"tracking: a period of {p} samples is too short")
-    n = (min(r.shape[0], y.shape[0]) // p) * p
-    if n == 0:
-        raise LogError(f"tracking: the window ({r.shape[0]} samples) holds no whole period "
-                       f"of {p} samples")
-    rw = np.asarray(r[:n], dtype=np.float64)
-    yw = np.asarray(y[:n], dtype=np.float64)
-    yr = yw.reshape(-1, p)
-    rp = rw[:p]
-    ymax, ymin = yr.max(axis=0), yr.min(axis=0)
-    if (p + 1) * p <= 4 * _BLOCK:
-        exact = _max_err(rp, ymax, ymin, np.arange(p + 1), np.arange(p))
-        k_star = int(np.argmin(exact))  # the first minimum: ties go to the smallest k
-    else:
-        k_star = _search(rp, ymax, ymin)
-    pp = float(rw.max() - rw.min())
-    if pp <= 0:
-        raise LogError("tracking: the reference does not move (max(r) - min(r) = 0)")
-    shifted = np.roll(rw, k_star)  # r(t - k* Ts); whole periods, so the roll is exact
-    err = yw - shifted
-    return Tracking(
-        k_star=k_star, shift_s=float("nan"), e_m_pct=100.0 * float(np.abs(err).max()) / pp,
-        e_rms_pct=100.0 * float(np.sqrt(np.mean(err * err))) / pp,
-        e_m_unshifted_pct=100.0 * float(np.abs(yw - rw).max()) / pp,
-        periods=n // p, period_samples=p, pp=pp)
 
 
 def _number(run: Run, key: str, default: float | None = None) -> float:
@@ -216,36 +65,6 @@ def window(run: Run) -> tuple[int, int]:
     if ramp.size:
         i1 = min(i1, int(ramp[0]))
     return i0, max(i0, i1)
-
-
-def best_shift_direct(r_ext: np.ndarray, y: np.ndarray, kmax: int) -> Tracking:
-    """Eqs. (26)-(28) by their definition, for a reference with a non-integer period.
-
-    ``r_ext`` holds ``kmax`` logged samples before the window, then the window:
-    r(t_j - k Ts) = r_ext[kmax + j - k]; every k in [0, kmax] is evaluated exactly.
-    """
-    n = y.shape[0]
-    yw = np.asarray(y, dtype=np.float64)
-    rx = np.asarray(r_ext, dtype=np.float64)
-    if rx.shape[0] != n + kmax:
-        raise LogError(f"tracking: {rx.shape[0]} reference samples, expected {n + kmax}")
-    em = np.empty(kmax + 1)
-    step = max(1, _BLOCK // max(1, n))
-    j = np.arange(n)
-    for k0 in range(0, kmax + 1, step):
-        ks = np.arange(k0, min(kmax + 1, k0 + step))
-        em[ks] = np.abs(yw[None, :] - rx[kmax + j[None, :] - ks[:, None]]).max(axis=1)
-    k_star = int(np.argmin(em))
-    rw = rx[kmax:]
-    pp = float(rw.max() - rw.min())
-    if pp <= 0:
-        raise LogError("tracking: the reference does not move (max(r) - min(r) = 0)")
-    err = yw - rx[kmax - k_star: kmax - k_star + n]
-    return Tracking(
-        k_star=k_star, shift_s=float("nan"), e_m_pct=100.0 * float(em[k_star]) / pp,
-        e_rms_pct=100.0 * float(np.sqrt(np.mean(err * err))) / pp,
-        e_m_unshifted_pct=100.0 * float(np.abs(yw - rw).max()) / pp,
-        periods=0, period_samples=kmax, pp=pp)
 
 
 @dataclass(frozen=True)
@@ -310,43 +129,6 @@ def tracking(run: Run) -> Tracking:
 # --------------------------------------------------------------------------- hysteresis
 
 
-def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresis:
-    """Hysteresis width per notes/contracts.md.
-
-    Samples are split by the sign of dx/dt (central difference); each branch is
-    averaged in ``bins`` equal bins of x over the overlap of the two branches; h is
-    the largest gap between the branches over bins that both populate.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    dx = np.gradient(x)
-    rise, fall = dx > 0, dx < 0
-    if not rise.any() or not fall.any():
-        raise LogError("hysteresis: the reference needs both rising and falling parts")
-    lo = max(x[rise].min(), x[fall].min())
-    hi = min(x[rise].max(), x[fall].max())
-    if not hi > lo:
-        raise LogError("hysteresis: the rising and falling branches do not overlap in x")
-    edges = np.linspace(lo, hi, bins + 1)
-    centres = 0.5 * (edges[1:] + edges[:-1])
-
-    def branch(sel: np.ndarray) -> np.ndarray:
-        xs, ys = x[sel], y[sel]
-        inside = (xs >= lo) & (xs <= hi)
-        idx = np.minimum(((xs[inside] - lo) / (hi - lo) * bins).astype(np.int64), bins - 1)
-        cnt = np.bincount(idx, minlength=bins)
-        tot = np.bincount(idx, weights=ys[inside], minlength=bins)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
-
-    yr, yf = branch(rise), branch(fall)
-    both = ~(np.isnan(yr) | np.isnan(yf))
-    h = float(np.abs(yr[both] - yf[both]).max())
-    big_h = float(y.max() - y.min())
-    return Hysteresis(h=h, H=big_h, width_pct=100.0 * h / big_h if big_h > 0 else math.nan,
-                      x_grid=centres, y_rise=yr, y_fall=yf)
-
-
 def hysteresis(run: Run, lag_removed: bool = False,
                tw: Tracked | None = None) -> Hysteresis:
     """Hysteresis width of a periodic run over whole periods of its window, in um.
@@ -361,53 +143,6 @@ def hysteresis(run: Run, lag_removed: bool = False,
 
 
 # --------------------------------------------------------------------------- frequency
-
-
-def h1_estimate(r: np.ndarray, y: np.ndarray, fs_hz: float, band_hz: tuple[float, float],
-                nperseg: int | None = None, min_coherence: float = 0.5) -> FreqResponse:
-    """H1 = P_ry / P_rr (Hann-windowed Welch, 50 % overlap) and the -3 dB bandwidth.
-
-    The 0 dB reference is the median gain of the first five bins of the band
-    (1 for a loop with integral action); the bandwidth is the first frequency in
-    the band where the gain falls 3 dB below it, interpolated in dB between bins.
-    Bins below ``min_coherence`` are not used for the reference.
-    """
-    r = np.asarray(r, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    if nperseg is None:
-        nperseg = int(min(8192, 2 ** math.floor(math.log2(max(16, r.shape[0] // 8)))))
-    if r.shape[0] < nperseg:
-        raise LogError(f"frequency response: {r.shape[0]} samples, fewer than one segment "
-                       f"of {nperseg}")
-    f, prr = signal.welch(r, fs=fs_hz, nperseg=nperseg)
-    _, pyy = signal.welch(y, fs=fs_hz, nperseg=nperseg)
-    _, pry = signal.csd(r, y, fs=fs_hz, nperseg=nperseg)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        h = pry / prr
-        coh = np.abs(pry) ** 2 / (prr * pyy)
-    coh = np.nan_to_num(coh)
-    lo, hi = band_hz
-    inband = (f >= lo) & (f <= hi) & (f > 0)
-    idx = np.flatnonzero(inband)
-    if idx.size < 6:
-        raise LogError(f"frequency response: the band {lo}-{hi} Hz holds fewer than 6 bins")
-    good = idx[coh[idx] >= min_coherence]
-    ref_bins = good[:5] if good.size >= 5 else idx[:5]
-    ref = float(np.median(np.abs(h[ref_bins])))
-    mag_db = 20 * np.log10(np.maximum(np.abs(h[idx]), 1e-300) / ref)
-    below = np.flatnonzero(mag_db < -3.0)
-    bw: float | None = None
-    if below.size:
-        j = int(below[0])
-        if j == 0:
-            bw = float(f[idx[0]])
-        else:
-            f1, f2 = f[idx[j - 1]], f[idx[j]]
-            m1, m2 = mag_db[j - 1], mag_db[j]
-            bw = float(f1 + (-3.0 - m1) * (f2 - f1) / (m2 - m1))
-    return FreqResponse(f_hz=f, h=h, coherence=coh, ref_gain=ref, bandwidth_hz=bw,
-                        peak_db=float(mag_db.max()), band_hz=(float(lo), float(hi)),
-                        nperseg=nperseg)
 
 
 def frequency_response(run: Run, nperseg: int | None = None) -> FreqResponse:
@@ -425,60 +160,6 @@ def frequency_response(run: Run, nperseg: int | None = None) -> FreqResponse:
 
 
 # --------------------------------------------------------------------------- step
-
-
-def _crossing(t: np.ndarray, v: np.ndarray, level: float) -> float | None:
-    """First time v reaches ``level`` (v starts below), linear interpolation."""
-    above = np.flatnonzero(v >= level)
-    if above.size == 0:
-        return None
-    i = int(above[0])
-    if i == 0:
-        return float(t[0])
-    return float(t[i - 1] + (level - v[i - 1]) * (t[i] - t[i - 1]) / (v[i] - v[i - 1]))
-
-
-def step_response(t: np.ndarray, y: np.ndarray, t_step: float, step: float | None = None,
-                  pre_s: float = 2e-3, final_frac: float = 0.2,
-                  band: float = 0.02) -> Step:
-    """Rise time 10-90 %, settling time into a ``band`` (2 %) and overshoot.
-
-    y0 is the mean of y over ``pre_s`` before the step, the final value the mean over
-    the last ``final_frac`` of the record after it. Times count from ``t_step``.
-    The step's size is y_final - y0 (``step`` only gives its expected sign).
-    """
-    t = np.asarray(t, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    pre = (t < t_step) & (t >= t_step - pre_s)
-    post = t >= t_step
-    if not pre.any():
-        pre = t < t_step
-    if not pre.any() or post.sum() < 10:
-        raise LogError(f"step: the record needs samples before and after t_step = {t_step} s")
-    tp, yp = t[post], y[post]
-    y0 = float(y[pre].mean())
-    nf = max(1, int(final_frac * tp.shape[0]))
-    yf = float(yp[-nf:].mean())
-    d = yf - y0
-    if d == 0 or (step is not None and d * step < 0):
-        raise LogError(f"step: the output does not follow the step (y0 {y0:.6g}, "
-                       f"final {yf:.6g})")
-    v = (yp - y0) / d  # normalised: 0 -> 1 whatever the sign
-    t10, t90 = _crossing(tp, v, 0.1), _crossing(tp, v, 0.9)
-    rise = None if t10 is None or t90 is None else t90 - t10
-    out = np.flatnonzero(np.abs(v - 1.0) > band)
-    settle: float | None
-    if out.size == 0:
-        settle = 0.0
-    elif out[-1] >= tp.shape[0] - 1:
-        settle = None
-    else:
-        i = int(out[-1])
-        e1, e2 = abs(v[i] - 1.0), abs(v[i + 1] - 1.0)
-        frac = (e1 - band) / (e1 - e2) if e1 != e2 else 1.0
-        settle = float(tp[i] + frac * (tp[i + 1] - tp[i]) - t_step)
-    return Step(step=d, y0=y0, y_final=yf, rise_s=rise, settling_s=settle,
-                overshoot_pct=100.0 * max(0.0, float(v.max()) - 1.0))
 
 
 def step(run: Run) -> Step:
