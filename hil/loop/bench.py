@@ -5,11 +5,11 @@ A bench file is YAML::
     name: emulated-paper
     ts_s: 5.0e-5                  # fixed step, s
     pacing: lockstep              # lockstep | realtime
-    box:                          # read by drivers (see drivers/config.py)
+    box:                          # read by hil/loop/boxconfig.py (keys: drivers/config.py)
       backend: can
       ...
     emulator:                     # present when the far end of the link is the emulator
-      ...                         # read by drivers/emulator
+      ...                         # read by hil/loop/emulatorconfig.py
     limits:
       dac_min_v: 0.0
       dac_max_v: 10.0
@@ -27,8 +27,10 @@ A bench file is YAML::
       writer_thread: false        # real time: chunks written by a writer thread, not inline
     dpf_interp_order: 1           # fractional delay: Lagrange order (1 = linear)
 
-The sections ``box`` and ``emulator`` belong to the drivers package, which
-validates them; this module keeps them as raw mappings with their source.
+The sections ``box`` and ``emulator`` configure the drivers package; this
+module keeps them as raw mappings with their source, and
+:mod:`hil.loop.boxconfig` and :mod:`hil.loop.emulatorconfig` validate them into
+the drivers' typed configuration when a box is opened.
 """
 
 from __future__ import annotations
