@@ -92,24 +92,23 @@ def cmd_pi(args: argparse.Namespace) -> int:
     pi = design_pi(design.plant, design.g, design.tau_s, timing, gm_db=args.gm_db,
                    pm_deg=args.pm_deg, peak_db_max=args.peak_db, model=args.model,
                    kp=args.kp, ki=args.ki, source=str(args.design))
-    kp, ki, chosen, margins, region = pi.kp, pi.ki, pi.chosen_by, pi.margins, pi.region
     design.sections["pi"] = clean(pi.to_section())
     design.sections["predictions"] = clean(predictions(design, timing, bench_path))
     design.save(args.design)
     if args.plot:
         from hil.design import figures as figs
 
-        figs.pi_figures(design, region, timing, Path(args.plot))
+        figs.pi_figures(design, pi.region, timing, Path(args.plot))
     warnings = bench_warnings(design.sections["predictions"], args.gm_db, args.pm_deg,
                               args.peak_db)
-    out = {"kp": kp, "ki": ki, "chosen_by": chosen, "model": args.model,
-           "gm_db": margins.gm_db, "pm_deg": margins.pm_deg,
+    out = {"kp": pi.kp, "ki": pi.ki, "chosen_by": pi.chosen_by, "model": args.model,
+           "gm_db": pi.margins.gm_db, "pm_deg": pi.margins.pm_deg,
            "predictions": design.sections["predictions"], "warnings": warnings}
     if args.json:
         print_json(out, indent=2)
     else:
-        print(f"{args.design}: kp = {kp:.6g}, ki = {ki:.6g} ({chosen}, {args.model} region "
-              f"GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg)")
+        print(f"{args.design}: kp = {pi.kp:.6g}, ki = {pi.ki:.6g} ({pi.chosen_by}, "
+              f"{args.model} region GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg)")
         _print_table(design.sections["predictions"])
         for w in warnings:
             print(f"warning: on {bench_path}, {w}"

@@ -20,6 +20,7 @@ as a child process for the box's lifetime (udp_multicast or socketcan). No
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 import threading
 from collections.abc import Callable
@@ -34,7 +35,7 @@ from drivers.config import BoxConfig
 from drivers.emulator.node import EmulatorNode
 from drivers.errors import LinkError
 from hil.errors import BenchError
-from hil.loop.bench import Bench
+from hil.loop.bench import Bench, load_bench
 from hil.loop.boxconfig import box_config
 
 #: entry-point group of box backends
@@ -128,15 +129,10 @@ def emulator_command(bench_path: str | Path) -> list[str]:
 
 def serve_bench(bench_path: Path) -> int:
     """``hil emulator``: load the bench, serve its emulator node, stop on SIGINT/SIGTERM."""
-    import signal
-
-    from drivers.emulator.process import check_process_bus, serve
-    from hil.loop.bench import load_bench
+    from drivers.emulator.process import serve
 
     bench = load_bench(bench_path)
-    cfg = box_config(bench)
-    check_process_bus(cfg)
-    node = node_for_bench(bench, cfg)
+    node = node_for_bench(bench, box_config(bench))
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:

@@ -262,7 +262,7 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
     lim = bench.limits
     ts_ns = round(ts * 1e9)
     realtime = bench.pacing == "realtime"
-    timeout = box_config(bench).timeout_s     # validated by drivers, default there
+    timeout = box_config(bench).timeout_s     # validated by hil.loop.boxconfig, default there
     r_um_list = r_um_arr.tolist()
     r_v_list = (r_um_arr * sens).tolist()
     inv_sens = 1.0 / sens
@@ -279,6 +279,7 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
     got_signal = sigs.got
     mono = time.monotonic_ns
     sleep = time.sleep
+    sleep_min, sleep_margin = pacing.SLEEP_MIN_NS, pacing.SLEEP_MARGIN_NS
     u = lim.safe_v
     y = 0.0
     status = 0
@@ -294,8 +295,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
             if realtime:
                 deadline = t0 + k * ts_ns
                 rem = deadline - mono()
-                if rem > pacing.SLEEP_MIN_NS:
-                    sleep((rem - pacing.SLEEP_MARGIN_NS) * 1e-9)
+                if rem > sleep_min:
+                    sleep((rem - sleep_margin) * 1e-9)
                 while mono() < deadline:
                     pass
                 t_start = mono()
