@@ -29,7 +29,11 @@ _FLOAT_RE = re.compile(
 )
 
 
-class _Loader(yaml.SafeLoader):
+#: libyaml's parser where PyYAML has it (about ten times faster), else the pure-Python one
+_Base: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _Loader(_Base):  # type: ignore[valid-type,misc]
     """SafeLoader whose float resolver also takes ``1e7`` style numbers."""
 
 
@@ -41,7 +45,7 @@ _Loader.yaml_implicit_resolvers = {
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789."))
 
 
-def _construct_float(loader: yaml.SafeLoader, node: yaml.ScalarNode) -> float:
+def _construct_float(loader: Any, node: yaml.ScalarNode) -> float:
     text = str(loader.construct_scalar(node)).replace("_", "")
     low = text.lower()
     if low.endswith(".inf"):
@@ -71,14 +75,38 @@ def _one_line(exc: yaml.YAMLError) -> str:
     return " ".join(str(exc).split())
 
 
+#: the largest config file read (plant, design and bench files are a few kB)
+MAX_BYTES = 1 << 20
+
+
 def load_file(path: str | Path) -> Any:
-    """Read and parse a YAML file; a missing file is a :class:`ConfigError`."""
+    """Read and parse a YAML file.
+
+    A missing or unreadable file, one larger than :data:`MAX_BYTES`, one that is
+    not UTF-8 text (binary, UTF-16, a latin-1 byte) or not valid YAML is a
+    :class:`ConfigError` of one line naming the file.
+    """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    return loads(text, str(p))
+    if len(raw) > MAX_BYTES:
+        raise ConfigError(f"{p}: expected a config file of at most {MAX_BYTES} bytes, "
+                          "got a larger file")
+    return loads(decode(raw, str(p)), str(p))
+
+
+def decode(raw: bytes, source: str) -> str:
+    """UTF-8 text of a file's bytes; anything else is a :class:`ConfigError` saying where."""
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        bad = raw[exc.start:exc.start + 1].hex()
+        hint = " (UTF-16?)" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise ConfigError(f"{source}: expected UTF-8 text, got byte 0x{bad} at offset "
+                          f"{exc.start}{hint}") from None
 
 
 def dump(data: Any) -> str:

@@ -57,7 +57,7 @@ def test_defaults_and_bus_kwargs() -> None:
      r"unknown key 'box\.can\.baud': expected one of"),
     ({"cycle": "fast"}, r"key 'box\.cycle': expected one of 'canopen', 'compact'"),
     ({"node_id": 128}, r"key 'box\.node_id': expected a CANopen node id in 1\.\.127"),
-    ({"timeout_s": 0}, r"key 'box\.timeout_s': expected a finite number > 0"),
+    ({"timeout_s": 0}, r"key 'box\.timeout_s': expected a finite number in \(0, 60\], got 0"),
     ({"heartbeat_period_s": 2.0}, r"key 'box\.heartbeat_period_s': expected a value < "),
     ({"dac": {"bits": 18}}, r"key 'box\.dac\.bits': expected an integer in 1\.\.16"),
     ({"adc": {"min_v": 5, "max_v": 1}}, r"key 'box\.adc\.max_v': expected a value > min_v"),

@@ -141,10 +141,10 @@ def box_timeout(bench: Any) -> float:
     return float(bench.box["timeout_s"])
 
 
-def test_open_box_names_unknown_backend(tmp_path: Path) -> None:
-    bench = load_bench(bench_file(tmp_path, box={"backend": "nosuchbox"}))
+def test_unknown_backend_is_refused_at_load(tmp_path: Path) -> None:
+    path = bench_file(tmp_path, box={"backend": "nosuchbox"})
     with pytest.raises(BenchError, match=r"key 'box.backend': expected one of 'can', got 'nosu"):
-        open_box(bench)
+        load_bench(path)
 
 
 def test_can_fd_frames_with_bit_rate_switching(tmp_path: Path) -> None:

@@ -65,7 +65,8 @@ BAD: list[tuple[dict[str, Any], str]] = [
     ({"hysteresis": {"unit_small_signal": "yes"}},
      r"key 'emulator\.hysteresis\.unit_small_signal': expected true or false"),
     ({"hysteresis": {"parameters": {"alpha": 0.99}}},
-     r"key 'emulator\.hysteresis\.parameters\.alpha': expected a finite number >= 0 in"),
+     r"key 'emulator\.hysteresis\.parameters\.alpha': expected a finite number in \[0, 0\.95\], "
+     r"got 0\.99"),
     ({"noise": {"rms_v": 1e-4, "rms_nm": 2.0}}, r"key 'emulator\.noise\.rms_nm': expected either"),
     ({"noise": {"rms_nm": -2.0}}, r"key 'emulator\.noise\.rms_nm': expected a finite number >= 0"),
     ({"dac": {"bits": 24}}, r"key 'emulator\.dac\.bits': expected an integer in \[2, 16\]"),
@@ -95,13 +96,14 @@ def test_bad_section_in_a_bench_file(tmp_path: Path) -> None:
     ).replace("dac: {enabled: true, bits: 16", "dac: {enabled: true, bits: 17")
     path = tmp_path / "bad.yaml"
     path.write_text(text)
-    bench = load_bench(path)                  # the bench loader keeps the section raw
-    with pytest.raises(ConfigError, match=r"bad\.yaml: key 'emulator\.dac\.bits'"):
-        emulator_config_from_bench(bench)
+    with pytest.raises(ConfigError, match=r"bad\.yaml: key 'emulator\.dac\.bits': expected an "
+                                          r"integer in \[2, 16\].*got 17"):
+        load_bench(path)                  # every section is validated at load
 
 
 def test_bench_without_emulator(tmp_path: Path) -> None:
     path = tmp_path / "real.yaml"
-    path.write_text("ts_s: 5.0e-5\nbox: {backend: can}\n")
+    path.write_text("ts_s: 5.0e-5\nbox: {can: {interface: virtual, channel: x}}\n"
+                    "limits: {i_know: true}\n")
     with pytest.raises(BenchError, match=r"real\.yaml: missing key 'emulator'"):
         emulator_config_from_bench(load_bench(path))

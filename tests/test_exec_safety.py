@@ -227,12 +227,18 @@ def test_limiter_and_ramp() -> None:
 
 
 def test_a_box_that_cannot_open_is_recorded_and_exits_3(tmp_path: Path) -> None:
-    # the emulator as its own process, which cannot start: its plant file is missing
+    # the emulator as its own process, which cannot start: its plant file went missing
+    # after the bench was loaded (the loader checks that it loads)
+    plant = tmp_path / "missing.yaml"
+    plant.write_text((Path(__file__).resolve().parents[1] / "designs" / "stage-paper.yaml")
+                     .read_text())
     b = bench(tmp_path, box={"can": {"interface": "udp_multicast", "channel": "239.74.163.2"}},
-              emulator={"run": "process", "plant": str(tmp_path / "missing.yaml")})
+              emulator={"run": "process", "plant": str(plant)})
+    plant.unlink()
     res = run(b, paper_design(), make("hold", {}), "pi+dpf", out=tmp_path / "x.mcap")
     assert (res.stop_reason, res.exit_code, res.steps) == ("box_unreachable", 3, 0)
-    assert "exited before it was ready" in res.message and "missing.yaml" in res.message
+    assert "exited before it was ready" in res.message, res.message
+    assert "missing.yaml" in res.message
     with (tmp_path / "x.mcap").open("rb") as f:  # a complete file with no /loop message
         reader = make_reader(f)
         meta = {m.name: m.metadata for m in reader.iter_metadata()}

@@ -12,6 +12,7 @@ file alone brings up its emulator.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import selectors
 import signal
@@ -105,7 +106,9 @@ class EmulatorProcess:
                     if line.startswith(READY):
                         self.ready_line = line.strip()
                         return
-                    if not line:
+                    if not line:  # its stdout closed: it is exiting; let it finish
+                        with contextlib.suppress(subprocess.TimeoutExpired):
+                            self.proc.wait(timeout=min(max(left, 0.0), 2.0))
                         break
         what = ("exited before it was ready" if self.proc.poll() is not None
                 else f"was not ready within {self.start_timeout_s:g} s")

@@ -24,7 +24,9 @@ from typing import Any
 
 from hil import __version__, yamlio
 from hil.design.plant import Plant, plant_from_mapping
+from hil.design.schema import DesignFile
 from hil.errors import ConfigError
+from hil.validation import validate
 
 
 @dataclass
@@ -130,25 +132,18 @@ def load_design(path: str | Path) -> Design:
     Raises
     ------
     ConfigError
-        When the file cannot be read or is not valid YAML, its top level is not a
-        mapping, ``kind`` is given and is not ``hil-design``, the ``plant`` key is
-        missing, or ``dpf`` or ``pi`` is neither a mapping nor null.
-    PlantError
-        When the ``plant`` mapping is not a valid plant (see
-        :func:`~hil.design.plant.load_plant`).
+        When the file cannot be read or is not valid UTF-8 YAML, or is not what
+        :class:`hil.design.schema.DesignFile` describes: an unknown key, a missing
+        ``plant``, ``kind`` other than ``hil-design``, a ``dpf.tau_s`` out of range, a
+        ``plant`` that is not a valid plant (see :func:`~hil.design.plant.load_plant`), ...
     """
     p = Path(path)
     data = yamlio.load_file(p)
-    sec = yamlio.Section(data, str(p))
-    kind = sec.raw("kind", "hil-design")
-    if kind != "hil-design":
-        raise sec.fail("kind", "'hil-design'", kind)
-    plant = plant_from_mapping(sec.raw("plant", expected="the plant mapping"), f"{p}: plant")
+    if isinstance(data, dict) and "plant" not in data and "num" in data:
+        raise ConfigError(f"{p}: missing key 'plant': expected a design file (this looks like "
+                          "a plant file; make a design with `hil design dpf` or `design pi`)")
+    validate(DesignFile, data, str(p), ConfigError)
+    plant = plant_from_mapping(data["plant"], str(p), "plant")
     sections = {k: v for k, v in data.items()
                 if k not in ("kind", "software", "created_utc", "plant")}
-    for name in ("dpf", "pi"):
-        if name in sections and sections[name] is not None and not isinstance(
-            sections[name], dict
-        ):
-            raise sec.fail(name, "a mapping", sections[name])
     return Design(plant=plant, sections=sections, source=str(p))

@@ -18,6 +18,10 @@ from numpy.typing import NDArray
 
 from hil.errors import DesignError
 
+#: longest delay line, in samples: the discrete prediction's state grows with it (at 1000
+#: samples `hil design check` takes about 15 s, at 500 about 2 s)
+MAX_DELAY_SAMPLES = 512
+
 
 @dataclass(frozen=True)
 class DelayTaps:
@@ -65,6 +69,10 @@ def delay_taps(tau_s: float, ts_s: float, order: int = 1) -> DelayTaps:
     if order < 1:
         raise DesignError(f"interpolation order must be >= 1, got {order}")
     d = tau_s / ts_s
+    if d > MAX_DELAY_SAMPLES:
+        raise DesignError(f"dpf.tau_s = {tau_s:g} s is {d:.0f} samples of ts_s = {ts_s:g} s: "
+                          f"expected a delay of at most {MAX_DELAY_SAMPLES} samples (a shorter "
+                          "tau_s or a longer ts_s)")
     n_int = round(d)
     if abs(d - n_int) < 1e-9:
         return DelayTaps(first=int(n_int), taps=np.ones(1))

@@ -24,13 +24,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hil import yamlio
+from hil.design.schema import PlantFile
 from hil.errors import ConfigError, PlantError
+from hil.validation import validate
 
 #: sensor sensitivity of the paper's stage, V per micrometre
 SENSOR_V_PER_UM = 0.148
-
-_KEYS = ("name", "source", "description", "units", "num", "den", "band_hz",
-         "sensor_v_per_um", "variant_of", "variant")
 
 
 @dataclass(frozen=True)
@@ -175,47 +174,19 @@ class Plant:
         return out
 
 
-def plant_from_mapping(data: Any, source: str) -> Plant:
-    """Validate a loaded plant mapping (a whole file or a design file's ``plant`` key)."""
-    sec = yamlio.Section(data, source, error=PlantError)
-    sec.check_unknown(_KEYS)
-    num = sec.numbers("num")
-    den = sec.numbers("den", min_len=2)
-    if den[0] == 0.0:
-        raise sec.fail("den", "a nonzero leading coefficient (den[0])", den[0])
-    first_nz = next((i for i, x in enumerate(num) if x != 0.0), len(num))
-    deg_num = len(num) - 1 - first_nz if first_nz < len(num) else 0
-    if deg_num > len(den) - 1:
-        raise sec.fail(
-            "num",
-            f"a proper G(s): numerator degree <= denominator degree {len(den) - 1}",
-            f"degree {deg_num}",
-        )
-    units_sec = sec.section("units", {"input": "V", "output": "V"})
-    units = {
-        "input": units_sec.string("input", "V"),
-        "output": units_sec.string("output", "V"),
-    }
-    units_sec.check_unknown(("input", "output"))
-    band: tuple[float, float] | None = None
-    if sec.has("band_hz"):
-        lo_hi = sec.numbers("band_hz", min_len=2)
-        if len(lo_hi) != 2 or not (0 <= lo_hi[0] < lo_hi[1]):
-            raise sec.fail("band_hz", "[low, high] with 0 <= low < high", lo_hi)
-        band = (lo_hi[0], lo_hi[1])
-    name = sec.string("name", Path(source).stem if source else "plant")
-    meta = {k: data[k] for k in ("variant_of", "variant", "description") if k in data}
+def plant_from_mapping(data: Any, source: str, prefix: str = "") -> Plant:
+    """Validate a loaded plant mapping (a whole file, or a design file's ``plant`` key with
+    ``prefix="plant"``) against :class:`hil.design.schema.PlantFile`."""
+    m = validate(PlantFile, data, source, PlantError, prefix)
+    meta = {k: getattr(m, k) for k in ("variant_of", "variant", "description")
+            if getattr(m, k) is not None}
+    name = m.name if m.name is not None else (Path(source).stem if source else "plant")
     try:
         return Plant.from_coeffs(
-            num,
-            den,
-            name=name,
-            source=sec.string("source", ""),
-            units=units,
-            band_hz=band,
-            sensor_v_per_um=sec.number("sensor_v_per_um", SENSOR_V_PER_UM, positive=True),
-            meta=meta,
-        )
+            m.num, m.den, name=name, source=m.source,
+            units={"input": m.units.input, "output": m.units.output},
+            band_hz=(m.band_hz[0], m.band_hz[1]) if m.band_hz is not None else None,
+            sensor_v_per_um=m.sensor_v_per_um, meta=meta)
     except PlantError as exc:
         raise PlantError(f"{source}: {exc}") from None
 
@@ -246,7 +217,7 @@ def load_plant(path: str | Path) -> Plant:
     except ConfigError as exc:  # from the reader: re-type it
         raise PlantError(str(exc)) from None
     if isinstance(data, dict) and "plant" in data and "num" not in data:
-        data = data["plant"]  # a design file also holds its plant
+        return plant_from_mapping(data["plant"], str(p), "plant")  # a design file's plant
     return plant_from_mapping(data, str(p))
 
 

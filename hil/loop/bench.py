@@ -18,7 +18,11 @@ A bench file is YAML::
       ramp_v_per_s: 1000.0        # stop ramp rate
       sensor_min_v: -0.5
       sensor_max_v: 10.0
-      max_missing_in_row: 5
+      max_missing_in_row: 5       # above 1000 needs i_know
+      min_gm_db: 3.0              # pre-flight gate: smallest gain margin, dB
+      min_pm_deg: 30.0            # pre-flight gate: smallest phase margin, deg
+      max_ramp_s: 0.5             # the longest stop ramp, s
+      i_know: false               # true: accept limits that switch a protection off
     realtime:
       overrun_policy: warn        # warn | stop
       max_overruns_in_row: 10
@@ -27,10 +31,12 @@ A bench file is YAML::
       writer_thread: false        # real time: chunks written by a writer thread, not inline
     dpf_interp_order: 1           # fractional delay: Lagrange order (1 = linear)
 
-The sections ``box`` and ``emulator`` configure the drivers package; this
-module keeps them as raw mappings with their source, and
-:mod:`hil.loop.boxconfig` and :mod:`hil.loop.emulatorconfig` validate them into
-the drivers' typed configuration when a box is opened.
+Every section is validated when the file is loaded, by the models of
+:mod:`hil.loop.benchmodel` (the same ones ``hil schema bench`` publishes). The
+sections ``box`` and ``emulator`` configure the drivers package; this module
+keeps them as raw mappings with their source, and :mod:`hil.loop.boxconfig`
+and :mod:`hil.loop.emulatorconfig` turn them into the drivers' typed
+configuration when a box is opened.
 """
 
 from __future__ import annotations
@@ -40,13 +46,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hil import yamlio
-from hil.errors import BenchError, ConfigError, DesignError
+from hil.design.plant import load_plant
+from hil.errors import BenchError, ConfigError, DesignError, PlantError
+from hil.loop import benchmodel
+from hil.loop.benchmodel import BenchFile
+from hil.validation import validate
 
 if TYPE_CHECKING:
     from hil.design.predict_dt import BenchTiming
-
-_TOP = ("name", "description", "ts_s", "pacing", "box", "emulator", "limits", "realtime",
-        "dpf_interp_order")
 
 
 @dataclass(frozen=True)
@@ -61,6 +68,10 @@ class Limits:
     sensor_min_v: float = -0.5
     sensor_max_v: float = 10.0
     max_missing_in_row: int = 5
+    min_gm_db: float = 3.0
+    min_pm_deg: float = 30.0
+    max_ramp_s: float = 0.5
+    i_know: bool = False     #: the bench accepts limits that switch a protection off
 
 
 @dataclass(frozen=True)
@@ -112,53 +123,34 @@ class Bench:
                            link_delay_samples=d)
 
 
-def bench_from_mapping(data: Any, source: str) -> Bench:
-    """Validate a loaded bench mapping."""
-    sec = yamlio.Section(data, source, error=BenchError)
-    sec.check_unknown(_TOP)
-    lim = sec.section("limits", {})
-    d = Limits()
-    limits = Limits(
-        dac_min_v=lim.number("dac_min_v", d.dac_min_v),
-        dac_max_v=lim.number("dac_max_v", d.dac_max_v),
-        safe_v=lim.number("safe_v", d.safe_v),
-        slew_v_per_s=lim.number("slew_v_per_s", d.slew_v_per_s, positive=True),
-        ramp_v_per_s=lim.number("ramp_v_per_s", d.ramp_v_per_s, positive=True),
-        sensor_min_v=lim.number("sensor_min_v", d.sensor_min_v),
-        sensor_max_v=lim.number("sensor_max_v", d.sensor_max_v),
-        max_missing_in_row=lim.integer("max_missing_in_row", d.max_missing_in_row, lo=1),
-    )
-    lim.check_unknown()
-    if not limits.dac_min_v < limits.dac_max_v:
-        raise lim.fail("dac_max_v", f"a value > dac_min_v = {limits.dac_min_v}", limits.dac_max_v)
-    if not limits.dac_min_v <= limits.safe_v <= limits.dac_max_v:
-        raise lim.fail("safe_v", "a value within [dac_min_v, dac_max_v]", limits.safe_v)
-    if not limits.sensor_min_v < limits.sensor_max_v:
-        raise lim.fail("sensor_max_v", "a value > sensor_min_v", limits.sensor_max_v)
-    rt = sec.section("realtime", {})
-    realtime = Realtime(
-        overrun_policy=rt.string("overrun_policy", "warn", choices=("warn", "stop")),
-        max_overruns_in_row=rt.integer("max_overruns_in_row", 10, lo=1),
-        priority=min(rt.integer("priority", 0, lo=0), 99),
-        chunk_steps=rt.integer("chunk_steps", 100, lo=1),
-        writer_thread=rt.boolean("writer_thread", False),
-    )
-    rt.check_unknown()
-    box = sec.raw("box", expected="a mapping naming the box backend")
-    if not isinstance(box, dict):
-        raise sec.fail("box", "a mapping naming the box backend", box)
-    emu = sec.raw("emulator", None)
-    if emu is not None and not isinstance(emu, dict):
-        raise sec.fail("emulator", "a mapping (or no key)", emu)
+def bench_from_mapping(data: Any, source: str, base_dir: str | Path | None = None) -> Bench:
+    """Validate a loaded bench mapping against :class:`hil.loop.benchmodel.BenchFile`.
+
+    Every section is checked, ``box:`` and ``emulator:`` included, and the plant
+    file ``emulator.plant`` names (relative to ``base_dir``, default the bench
+    file's folder) must load. Errors are one-line :class:`BenchError` naming
+    ``source`` and the key path.
+    """
+    m = validate(BenchFile, data, source, BenchError)
+    if m.emulator is not None:
+        base = Path(base_dir) if base_dir is not None else Path(source).parent
+        try:
+            load_plant((base / m.emulator.plant).resolve())
+        except PlantError as exc:
+            raise BenchError(f"{source}: key 'emulator.plant': cannot load plant file: {exc}") \
+                from None
+    lim = m.limits if m.limits is not None else benchmodel.Limits()
+    limits = Limits(**lim.model_dump())
+    realtime = Realtime(**m.realtime.model_dump())
     return Bench(
-        name=sec.string("name", Path(source).stem),
-        ts_s=sec.number("ts_s", positive=True, hi=1.0),
-        pacing=sec.string("pacing", "lockstep", choices=("lockstep", "realtime")),
+        name=m.name if m.name is not None else Path(source).stem,
+        ts_s=m.ts_s,
+        pacing=m.pacing,
         limits=limits,
         realtime=realtime,
-        box=box,
-        emulator=emu,
-        dpf_interp_order=sec.integer("dpf_interp_order", 1, lo=1),
+        box=dict(data["box"]),
+        emulator=dict(data["emulator"]) if m.emulator is not None else None,
+        dpf_interp_order=m.dpf_interp_order,
         source=source,
         raw=dict(data),
     )

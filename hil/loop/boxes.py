@@ -25,7 +25,6 @@ import sys
 import threading
 from collections.abc import Callable
 from contextlib import AbstractContextManager
-from importlib.metadata import entry_points
 from pathlib import Path
 from types import FrameType
 
@@ -36,13 +35,11 @@ from drivers.emulator.node import EmulatorNode
 from drivers.errors import LinkError
 from hil.errors import BenchError
 from hil.loop.bench import Bench, load_bench
+from hil.loop.benchmodel import BUILTIN, GROUP, backends
 from hil.loop.boxconfig import box_config
 
-#: entry-point group of box backends
-GROUP = "hil.boxes"
-
-#: built-in backends: name -> "module:attribute"
-BUILTIN: dict[str, str] = {"can": "hil.loop.boxes:can_box"}
+__all__ = ["BUILTIN", "GROUP", "backends", "can_box", "emulator_command", "factory",
+           "node_for_bench", "open_box", "serve_bench"]
 
 #: the ``hil`` console script's entry, for ``python -c`` (works without the script on PATH)
 _HIL_MAIN = "import sys; from hil.cli import main; sys.exit(main())"
@@ -51,12 +48,8 @@ Factory = Callable[[Bench], Box]
 
 
 # ---------------------------------------------------------------- registry
-def backends() -> dict[str, str]:
-    """Every known backend name -> its "module:attribute" (entry points may add or override)."""
-    found = dict(BUILTIN)
-    for ep in entry_points(group=GROUP):
-        found[ep.name] = ep.value
-    return found
+# GROUP, BUILTIN and backends() live in hil.loop.benchmodel (the bench loader checks
+# box.backend against them); they are re-exported here.
 
 
 def _load(target: str, name: str) -> Factory:

@@ -2,7 +2,9 @@
 
 The result is a :class:`drivers.emulator.EmulatorConfig`.
 
-The layout and the meaning of each key are in :mod:`drivers.emulator.config`.
+The layout and the meaning of each key are in :mod:`drivers.emulator.config`, the
+rules in :class:`hil.loop.benchmodel.Emulator` (every value a finite number in
+range before it reaches the emulator).
 Errors are :class:`~hil.errors.BenchError` naming the bench file and the
 dotted key (``emulator.noise.rms_nm``). The plant file that ``emulator.plant``
 names is loaded here, with the design package's plant loader.
@@ -14,12 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.emulator.config import (
-    DEFAULT_BOUC_WEN,
-    DEFAULT_PI,
-    EFFECTS,
-    HYSTERESIS_MODELS,
     PAPER_RESOLUTION_NM,
-    RUN_MODES,
     AmplifierConfig,
     ConverterConfig,
     EmulatorConfig,
@@ -27,114 +24,50 @@ from drivers.emulator.config import (
     HysteresisConfig,
     NoiseConfig,
 )
-from hil import yamlio
 from hil.design.plant import Plant, load_plant
 from hil.errors import BenchError, PlantError
+from hil.loop import benchmodel
 from hil.loop.bench import Bench
+from hil.validation import validate
 
-_TOP = ("run", "plant", "seed", "ideal", *EFFECTS)
 
-
-def _hysteresis(sec: yamlio.Section) -> HysteresisConfig:
-    enabled = sec.boolean("enabled", True)
-    model = sec.string("model", "bouc-wen", choices=HYSTERESIS_MODELS)
-    substeps = sec.integer("substeps", 0, lo=0)
-    unit = sec.boolean("unit_small_signal", True)
-    default = DEFAULT_BOUC_WEN if model == "bouc-wen" else DEFAULT_PI
-    par = sec.section("parameters", dict(default))
+def _hysteresis(m: benchmodel.Hysteresis) -> HysteresisConfig:
     params: dict[str, Any]
-    if model == "bouc-wen":
-        alpha = par.number("alpha", default["alpha"], nonneg=True, hi=0.95)
-        beta = par.number("beta", default["beta"], positive=True)
-        gamma = par.number("gamma", default["gamma"])
-        if abs(gamma) > beta:
-            raise par.fail("gamma", f"|gamma| <= beta = {beta} (bounded loops)", gamma)
-        params = {"alpha": alpha, "beta": beta, "gamma": gamma}
+    if m.model == "bouc-wen":
+        bw = benchmodel.BoucWen.model_validate(m.parameters or {})
+        params = {"alpha": bw.alpha, "beta": bw.beta, "gamma": bw.gamma}
     else:
-        w0 = par.number("w0", default["w0"], nonneg=True)
-        thr = par.numbers("thresholds", default["thresholds"])
-        wts = par.numbers("weights", default["weights"])
-        if len(thr) != len(wts):
-            raise par.fail("weights", f"as many weights as thresholds ({len(thr)})", wts)
-        for i, r in enumerate(thr):
-            if r < 0.0:
-                raise par.fail(f"thresholds[{i}]", "a threshold >= 0 V", r)
-        params = {"w0": w0, "thresholds": thr, "weights": wts}
-        slope = w0 + sum(w for r, w in zip(thr, wts, strict=True) if r == 0.0)
-        if unit and slope <= 0.0:
-            raise par.fail("w0", "w0 (+ zero-threshold weights) > 0 with unit_small_signal", w0)
-    par.check_unknown()
-    sec.check_unknown()
-    return HysteresisConfig(enabled=enabled, model=model, parameters=params, substeps=substeps,
-                            unit_small_signal=unit)
+        pi = benchmodel.PrandtlIshlinskii.model_validate(m.parameters or {})
+        params = {"w0": pi.w0, "thresholds": list(pi.thresholds), "weights": list(pi.weights)}
+    return HysteresisConfig(enabled=m.enabled, model=m.model, parameters=params,
+                            substeps=m.substeps, unit_small_signal=m.unit_small_signal)
 
 
-def _noise(sec: yamlio.Section, plant: Plant) -> NoiseConfig:
-    enabled = sec.boolean("enabled", True)
-    if sec.has("rms_v") and sec.has("rms_nm"):
-        raise sec.fail("rms_nm", "either rms_v or rms_nm, not both", sec.data["rms_nm"])
-    if sec.has("rms_v"):
-        rms_v = sec.number("rms_v", nonneg=True)
+def _noise(m: benchmodel.Noise, plant: Plant) -> NoiseConfig:
+    if m.rms_v is not None:
+        rms_v = m.rms_v
     else:
-        rms_nm = sec.number("rms_nm", PAPER_RESOLUTION_NM, nonneg=True)
+        rms_nm = m.rms_nm if m.rms_nm is not None else PAPER_RESOLUTION_NM
         rms_v = rms_nm * 1e-3 * plant.sensor_v_per_um
-    sec.check_unknown()
-    return NoiseConfig(enabled=enabled, rms_v=rms_v)
+    return NoiseConfig(enabled=m.enabled, rms_v=float(rms_v))
 
 
-def _converter(sec: yamlio.Section) -> ConverterConfig:
-    d = ConverterConfig()
-    bits = sec.integer("bits", d.bits, lo=2)
-    if bits > 16:
-        raise sec.fail("bits", "an integer in [2, 16] (the frame carries 16-bit codes)", bits)
-    out = ConverterConfig(
-        enabled=sec.boolean("enabled", True),
-        bits=bits,
-        min_v=sec.number("min_v", d.min_v),
-        max_v=sec.number("max_v", d.max_v),
-    )
-    if not out.max_v > out.min_v:
-        raise sec.fail("max_v", f"a value > min_v = {out.min_v}", out.max_v)
-    sec.check_unknown()
-    return out
+def _converter(m: benchmodel.EmuConverter) -> ConverterConfig:
+    return ConverterConfig(enabled=m.enabled, bits=m.bits, min_v=m.min_v, max_v=m.max_v)
 
 
-def _amplifier(sec: yamlio.Section) -> AmplifierConfig:
-    d = AmplifierConfig()
-    out = AmplifierConfig(
-        enabled=sec.boolean("enabled", True),
-        min_v=sec.number("min_v", d.min_v),
-        max_v=sec.number("max_v", d.max_v),
-        slew_v_per_s=sec.number("slew_v_per_s", d.slew_v_per_s, positive=True),
-    )
-    if not out.max_v > out.min_v:
-        raise sec.fail("max_v", f"a value > min_v = {out.min_v}", out.max_v)
-    sec.check_unknown()
-    return out
+def _amplifier(m: benchmodel.Amplifier) -> AmplifierConfig:
+    return AmplifierConfig(enabled=m.enabled, min_v=m.min_v, max_v=m.max_v,
+                           slew_v_per_s=m.slew_v_per_s)
 
 
-def _opt_cycle(sec: yamlio.Section, name: str) -> int | None:
-    if sec.raw(name, None) is None:
-        return None
-    return sec.integer(name, lo=0)
-
-
-def _faults(sec: yamlio.Section, seed: int) -> FaultConfig:
-    rates = {
-        name: sec.number(name, 0.0, lo=0.0, hi=1.0)
-        for name in ("drop_rate", "duplicate_rate", "delay_rate", "reorder_rate",
-                     "corrupt_rate")
-    }
-    out = FaultConfig(
-        enabled=sec.boolean("enabled", False),
-        delay_cycles=sec.integer("delay_cycles", 1, lo=1),
-        heartbeat_stop_at_cycle=_opt_cycle(sec, "heartbeat_stop_at_cycle"),
-        freeze_sensor_at_cycle=_opt_cycle(sec, "freeze_sensor_at_cycle"),
-        seed=sec.integer("seed", seed, lo=0),
-        **rates,
-    )
-    sec.check_unknown()
-    return out
+def _faults(m: benchmodel.Faults, seed: int) -> FaultConfig:
+    return FaultConfig(
+        enabled=m.enabled, drop_rate=m.drop_rate, duplicate_rate=m.duplicate_rate,
+        delay_rate=m.delay_rate, delay_cycles=m.delay_cycles, reorder_rate=m.reorder_rate,
+        corrupt_rate=m.corrupt_rate, heartbeat_stop_at_cycle=m.heartbeat_stop_at_cycle,
+        freeze_sensor_at_cycle=m.freeze_sensor_at_cycle,
+        seed=m.seed if m.seed is not None else seed)
 
 
 def emulator_config(data: dict[str, Any], source: str, base_dir: Path) -> EmulatorConfig:
@@ -159,33 +92,28 @@ def emulator_config(data: dict[str, Any], source: str, base_dir: Path) -> Emulat
         On a missing, unknown or out-of-range key, naming ``source`` and the key
         (``emulator.<sub>.<key>``), or when the plant file does not load.
     """
-    sec = yamlio.Section(data, source, "emulator", error=BenchError)
-    sec.check_unknown(_TOP)
-    run = sec.string("run", "inprocess", choices=RUN_MODES)
-    plant_rel = sec.string("plant")
-    plant_path = (Path(base_dir) / plant_rel).resolve()
+    m = validate(benchmodel.Emulator, data, source, BenchError, prefix="emulator")
+    plant_path = (Path(base_dir) / m.plant).resolve()
     try:
         plant = load_plant(plant_path)
     except PlantError as exc:
         raise BenchError(f"{source}: key 'emulator.plant': cannot load plant file: {exc}") \
             from None
-    seed = sec.integer("seed", 0, lo=0)
-    ideal = sec.boolean("ideal", False)
     cfg = EmulatorConfig(
         plant=plant,
         plant_path=plant_path,
-        run=run,
-        seed=seed,
-        ideal=ideal,
-        hysteresis=_hysteresis(sec.section("hysteresis", {})),
-        noise=_noise(sec.section("noise", {}), plant),
-        dac=_converter(sec.section("dac", {})),
-        adc=_converter(sec.section("adc", {})),
-        amplifier=_amplifier(sec.section("amplifier", {})),
-        faults=_faults(sec.section("faults", {}), seed),
+        run=m.run,
+        seed=m.seed,
+        ideal=m.ideal,
+        hysteresis=_hysteresis(m.hysteresis),
+        noise=_noise(m.noise, plant),
+        dac=_converter(m.dac),
+        adc=_converter(m.adc),
+        amplifier=_amplifier(m.amplifier),
+        faults=_faults(m.faults, m.seed),
         source=source,
     )
-    return cfg.ideal_copy() if ideal else cfg
+    return cfg.ideal_copy() if m.ideal else cfg
 
 
 def emulator_config_from_bench(bench: Bench) -> EmulatorConfig:
