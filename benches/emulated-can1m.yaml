@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/bench.schema.json
 # The paper's stage on the emulator, in-process on the virtual bus, which here
 # stands for a 1 Mbit/s classic CAN link: the emulator holds each sample for
 # the cycle's worst-case wire time, and the link budget applies. The CANopen

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/bench.schema.json
 # The loaded stage (paper IV.D, Fig. 14) on the emulator, in-process on
 # python-can's virtual bus, clocked in lockstep at the paper's 20 kHz.
 # The virtual bus stands for no physical link (an ideal link, as the paper's

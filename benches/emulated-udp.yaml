@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/bench.schema.json
 # The paper's stage on the emulator running as a process of its own, on
 # python-can's udp_multicast interface (no kernel CAN support needed).
 # A box opened on this bench (hil.loop.open_box) starts `hil emulator --bench

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/bench.schema.json
 # Example: a real ADC/DAC box (a CiA 401 analog I/O module, node 5) on a
 # PEAK PCAN-USB FD adapter, CANopen cycle, classic CAN at 1 Mbit/s.
 # The module must map RPDO1 = (analog output 1 int16, sequence u16) and

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/bench.schema.json
 # The paper's stage on the emulator as a process on SocketCAN vcan0 (a
 # machine with CAN support: `ip link add dev vcan0 type vcan mtu 72 &&
 # ip link set up vcan0`). SocketCAN is a real wire for the link budget: this

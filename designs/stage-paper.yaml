@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/plant.schema.json
 # The paper's piezo-actuated stage, eq. (1): DAC volts -> sensor volts.
 # Coefficients in descending powers of s (s in rad/s).
 name: stage-paper
