@@ -3,15 +3,15 @@
 PyYAML follows YAML 1.1, where ``1.699e7`` (no dot, no sign in the exponent)
 is a string. The loader here resolves every plain scalar that Python's
 ``float()`` accepts as a float, so ``1.699e7``, ``2.556e11`` and ``-3e3`` all
-load as numbers. Values are then checked by :func:`number` and friends, which
-name the file and the key in their error.
+load as numbers. The files' keys and values are then checked by the pydantic
+models of each file kind (:mod:`hil.validation`), whose errors name the file and
+the key path.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -115,131 +115,6 @@ def dump(data: Any) -> str:
 
 
 # ---------------------------------------------------------------- validation
-class Section:
-    """A mapping read from a file, with checked accessors whose errors name file and key.
-
-    Parameters
-    ----------
-    data : Mapping
-        The mapping as loaded.
-    source : str
-        The file name, for error messages.
-    path : str
-        Dotted key path of this mapping inside the file ('' for the top).
-    error : type
-        The :class:`ConfigError` subclass to raise.
-    """
-
-    def __init__(
-        self,
-        data: Any,
-        source: str,
-        path: str = "",
-        error: type[ConfigError] = ConfigError,
-    ) -> None:
-        if not isinstance(data, Mapping):
-            where = f"key '{path}'" if path else "top level"
-            raise error(f"{source}: {where}: expected a mapping, got {type(data).__name__}")
-        self.data: Mapping[str, Any] = data
-        self.source = source
-        self.path = path
-        self.error = error
-        self._seen: set[str] = set()
-
-    def key(self, name: str) -> str:
-        """Dotted path of ``name`` inside the file."""
-        return f"{self.path}.{name}" if self.path else name
-
-    def fail(self, name: str, expected: str, got: Any = None) -> ConfigError:
-        """An error for key ``name``: what was expected and what was found."""
-        got_txt = "" if got is None else f", got {got!r}"
-        return self.error(f"{self.source}: key '{self.key(name)}': expected {expected}{got_txt}")
-
-    def has(self, name: str) -> bool:
-        """Whether key ``name`` is present."""
-        return name in self.data
-
-    def raw(self, name: str, default: Any = ..., expected: str = "a value") -> Any:
-        """The raw value of ``name``; missing without a default is an error."""
-        self._seen.add(name)
-        if name not in self.data:
-            if default is ...:
-                raise self.error(
-                    f"{self.source}: missing key '{self.key(name)}': expected {expected}"
-                )
-            return default
-        return self.data[name]
-
-    def number(
-        self,
-        name: str,
-        default: Any = ...,
-        *,
-        positive: bool = False,
-        nonneg: bool = False,
-        lo: float | None = None,
-        hi: float | None = None,
-    ) -> float:
-        """A finite real number, optionally bounded."""
-        what = "a finite number" + (" > 0" if positive else " >= 0" if nonneg else "")
-        if lo is not None or hi is not None:
-            what += f" in [{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
-        v = self.raw(name, default, what)
-        return check_number(v, lambda: self.fail(name, what, v), positive, nonneg, lo, hi)
-
-    def integer(self, name: str, default: Any = ..., *, lo: int | None = None) -> int:
-        """An integer, optionally bounded below."""
-        what = "an integer" + (f" >= {lo}" if lo is not None else "")
-        v = self.raw(name, default, what)
-        if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo):
-            raise self.fail(name, what, v)
-        return v
-
-    def boolean(self, name: str, default: Any = ...) -> bool:
-        """true or false."""
-        v = self.raw(name, default, "true or false")
-        if not isinstance(v, bool):
-            raise self.fail(name, "true or false", v)
-        return v
-
-    def string(self, name: str, default: Any = ..., *, choices: Sequence[str] | None = None) -> str:
-        """A string, optionally one of ``choices``."""
-        what = "a string" if choices is None else "one of " + ", ".join(map(repr, choices))
-        v = self.raw(name, default, what)
-        if not isinstance(v, str) or (choices is not None and v not in choices):
-            raise self.fail(name, what, v)
-        return v
-
-    def numbers(self, name: str, default: Any = ..., *, min_len: int = 1) -> list[float]:
-        """A list of finite numbers with at least ``min_len`` entries."""
-        what = f"a list of at least {min_len} finite number(s)"
-        v = self.raw(name, default, what)
-        if not isinstance(v, list) or len(v) < min_len:
-            raise self.fail(name, what, v)
-        out = []
-        for i, item in enumerate(v):
-            out.append(
-                check_number(item, lambda i=i, item=item: self.fail(
-                    f"{name}[{i}]", "a finite number", item))
-            )
-        return out
-
-    def section(self, name: str, default: Any = ...) -> Section:
-        """A nested mapping as a :class:`Section`."""
-        v = self.raw(name, default, "a mapping")
-        return Section(v if v is not None else {}, self.source, self.key(name), self.error)
-
-    def check_unknown(self, allowed: Sequence[str] | None = None) -> None:
-        """Fail on keys that were never read (or not in ``allowed``): typos get caught."""
-        known = set(allowed) if allowed is not None else self._seen
-        for k in self.data:
-            if k not in known:
-                exp = ", ".join(sorted(known)) or "no keys"
-                raise self.error(
-                    f"{self.source}: unknown key '{self.key(str(k))}': expected one of {exp}"
-                )
-
-
 def check_number(
     v: Any,
     fail: Any,

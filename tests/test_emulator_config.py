@@ -107,3 +107,13 @@ def test_bench_without_emulator(tmp_path: Path) -> None:
                     "limits: {i_know: true}\n")
     with pytest.raises(BenchError, match=r"real\.yaml: missing key 'emulator'"):
         emulator_config_from_bench(load_bench(path))
+
+
+def test_bench_model_defaults_are_the_emulators() -> None:
+    # hil.loop.benchmodel writes the emulator's defaults out (loading a bench must not import
+    # the emulator); they must stay the drivers' values
+    from drivers.emulator.config import DEFAULT_BOUC_WEN, DEFAULT_PI
+    from hil.loop.benchmodel import BoucWen, PrandtlIshlinskii
+
+    assert BoucWen().model_dump() == DEFAULT_BOUC_WEN
+    assert PrandtlIshlinskii().model_dump() == DEFAULT_PI

@@ -26,7 +26,6 @@ import can
 from pydantic import BeforeValidator, Field, WithJsonSchema, model_validator
 
 from drivers.config import SIMULATED_INTERFACES
-from drivers.emulator.config import DEFAULT_BOUC_WEN, DEFAULT_PI
 from hil.validation import Problem, Strict, sub_validate
 
 #: entry-point group of box backends
@@ -291,12 +290,11 @@ class Box(Strict):
 
 # ---------------------------------------------------------------- emulator
 class BoucWen(Strict):
-    """Bouc-Wen hysteresis parameters."""
+    """Bouc-Wen hysteresis parameters (defaults: ``drivers.emulator.config.DEFAULT_BOUC_WEN``)."""
 
-    alpha: float = Field(DEFAULT_BOUC_WEN["alpha"], ge=0.0, le=0.95)
-    beta: float = Field(DEFAULT_BOUC_WEN["beta"], gt=0.0, le=1e3, description="a number in "
-                        "(0, 1000], 1/V")
-    gamma: float = Field(DEFAULT_BOUC_WEN["gamma"], ge=-1e3, le=1e3)
+    alpha: float = Field(0.1, ge=0.0, le=0.95)
+    beta: float = Field(0.1, gt=0.0, le=1e3, description="a number in (0, 1000], 1/V")
+    gamma: float = Field(0.1, ge=-1e3, le=1e3)
 
     @model_validator(mode="after")
     def _bounded(self) -> BoucWen:
@@ -305,9 +303,11 @@ class BoucWen(Strict):
         return self
 
 
-_PI_W0: float = DEFAULT_PI["w0"]  # type: ignore[assignment]
-_PI_THRESHOLDS: list[float] = DEFAULT_PI["thresholds"]  # type: ignore[assignment]
-_PI_WEIGHTS: list[float] = DEFAULT_PI["weights"]  # type: ignore[assignment]
+#: the emulator's default Prandtl-Ishlinskii operators (``drivers.emulator.config.DEFAULT_PI``;
+#: written out so that loading a bench does not import the emulator, a test keeps them equal)
+_PI_W0 = 0.9
+_PI_THRESHOLDS = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]
+_PI_WEIGHTS = [0.023, 0.02, 0.017, 0.014, 0.0115, 0.0086, 0.0057, 0.0029]
 
 
 class PrandtlIshlinskii(Strict):
