@@ -155,6 +155,15 @@ def test_out_of_range_tau(tmp_path: Path, tau: str, command: str,
                            r"\[1e-06, 0\.02\] s, got " + re.escape(repr(float(tau))))
 
 
+@pytest.mark.parametrize("tau", ["10", "1e-12", "-1e-4"])
+def test_design_roots_takes_the_design_files_tau_range(
+        tau: str, capsys: pytest.CaptureFixture[str]) -> None:
+    # tau = 10 s printed an empty table with exit 0
+    _refused(capsys, ["design", "roots", "--plant", str(PLANT), "--g", "0.3", "--tau-s", tau],
+             r"--tau-s: expected 0 \(no DPF\) or a delay in \[1e-06, 0\.02\] s \(as a design "
+             r"file's dpf\.tau_s\), got " + re.escape(str(float(tau))))
+
+
 def test_a_long_delay_line_is_refused_quickly(tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     # 1 ms of DPF delay at Ts = 1 us: 1000 samples, which took `design check` ~15 s

@@ -13,6 +13,7 @@ from hil.design.designfile import Design
 from hil.design.placement import DEFAULT_G_MAX, DEFAULT_TOL, place_dpf
 from hil.design.plant import Plant, load_plant
 from hil.design.roots import dpf_rightmost
+from hil.design.schema import G_MAX, TAU_MAX_S, TAU_MIN_S
 from hil.errors import DesignError
 
 #: the paper's DPF (section III.A), printed beside ours
@@ -104,10 +105,11 @@ def cmd_roots(args: argparse.Namespace) -> int:
     _check_common(args)
     if args.count < 1:
         raise DesignError(f"--count: expected >= 1, got {args.count}")
-    if not (math.isfinite(args.tau_s) and args.tau_s >= 0):
-        raise DesignError(f"--tau-s: expected a finite delay >= 0 s, got {args.tau_s}")
-    if not math.isfinite(args.g):
-        raise DesignError(f"--g: expected a finite gain, got {args.g}")
+    if not (args.tau_s == 0.0 or TAU_MIN_S <= args.tau_s <= TAU_MAX_S):
+        raise DesignError(f"--tau-s: expected 0 (no DPF) or a delay in [{TAU_MIN_S:g}, "
+                          f"{TAU_MAX_S:g}] s (as a design file's dpf.tau_s), got {args.tau_s}")
+    if not (math.isfinite(args.g) and abs(args.g) <= G_MAX):
+        raise DesignError(f"--g: expected a finite gain in [-{G_MAX:g}, {G_MAX:g}], got {args.g}")
     plant = load_plant(args.plant)
     roots = dpf_rightmost(plant, args.g, args.tau_s, count=args.count, m=args.m)
     if args.json:

@@ -38,6 +38,8 @@ MAX_DC_GAIN = 1e6
 TAU_MIN_S = 1e-6
 #: longest DPF delay, s (16 periods of a 1 kHz resonance)
 TAU_MAX_S = 0.02
+#: largest |g| of the DPF
+G_MAX = 1e3
 
 Num = Annotated[float, Field(description="a finite number")]
 
@@ -119,8 +121,8 @@ class Dpf(Strict):
 
     tau_s: float = Field(description=f"0 (no DPF) or a delay in [{TAU_MIN_S:g}, {TAU_MAX_S:g}] "
                          "s")
-    g: float = Field(ge=-1e3, le=1e3, description="the DPF gain, a finite number in "
-                     "[-1000, 1000]")
+    g: float = Field(ge=-G_MAX, le=G_MAX, description="the DPF gain, a finite number in "
+                     f"[-{G_MAX:g}, {G_MAX:g}]")
     root: Complex | None = Field(None, description="a mapping {re, im}")
     residual: float | None = Field(None, description="a finite number or null")
     rightmost_confirmed: bool | None = Field(None, description="true or false")
