@@ -58,6 +58,30 @@ def _construct_float(loader: Any, node: yaml.ScalarNode) -> float:
 _Loader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 
 
+class DuplicateKey(yaml.constructor.ConstructorError):
+    """A mapping names the same key twice (YAML would keep the last one silently)."""
+
+
+def _construct_mapping(loader: Any, node: yaml.MappingNode) -> dict[Any, Any]:
+    seen: set[Any] = set()
+    for key_node, _ in node.value:   # the mapping's own keys (merged ones may be overridden)
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            dup = key in seen
+        except TypeError:        # an unhashable key: SafeConstructor says so below
+            break
+        if dup:
+            raise DuplicateKey(None, None, f"duplicate key {key!r} (each key once)",
+                               key_node.start_mark)
+        seen.add(key)
+    return dict(loader.construct_mapping(node, deep=True))
+
+
+_Loader.add_constructor("tag:yaml.org,2002:map", _construct_mapping)
+
+
 def loads(text: str, source: str = "<string>") -> Any:
     """Parse YAML text; a syntax error becomes a :class:`ConfigError` naming ``source``."""
     try:

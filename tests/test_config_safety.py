@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from hil import yamlio
 from hil.cli import main
 from hil.cli.schema import KINDS, file_name, text
 from hil.errors import BenchError
@@ -234,3 +235,15 @@ def test_hil_schema_prints_the_bench_schema(capsys: pytest.CaptureFixture[str]) 
     lim = doc["$defs"]["Limits"]["properties"]
     assert lim["i_know"]["default"] is False and lim["min_gm_db"]["default"] == 3.0
     assert doc["properties"]["ts_s"]["minimum"] == 1e-6
+
+
+def test_a_key_given_twice_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # YAML keeps the last of two equal keys silently: a second `limits:` would win unseen
+    b = _bench(tmp_path, "twice.yaml")
+    b.write_text(b.read_text() + "limits: {max_missing_in_row: 1000000, i_know: true}\n")
+    _refused(capsys, ["link", "--bench", str(b)],
+             r"twice\.yaml: not valid YAML: line \d+, column 1: duplicate key 'limits' "
+             r"\(each key once\)")
+    # YAML merge keys still work: an explicit key overrides a merged one
+    assert yamlio.loads("a: &x {k: 1, j: 3}\nb:\n  <<: *x\n  k: 2\n") == {
+        "a": {"k": 1, "j": 3}, "b": {"k": 2, "j": 3}}
