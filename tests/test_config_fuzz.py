@@ -45,9 +45,10 @@ JUNK: list[Any] = ["abc", "", "in-process", "1e7x", -1, 0, -1e-4, 1e-12, 1e-9, 1
                    -1e308, math.nan, math.inf, -math.inf, True, False, None, [], {}, [1, 2],
                    {"a": 1}, 2**70, 0.5, 3]
 #: mutations that make any file invalid (outside the free-form result sections)
-ALWAYS_BAD = ("unknown_key", "nan", "inf", "string_for_number")
-#: design-file sections that hold results, not inputs: free-form mappings
-FREE = ("predictions", "joint", "method", "region", "software")
+ALWAYS_BAD = ("unknown_key", "nan", "inf", "string_for_number", "bool_for_number")
+#: free-form mappings: results in design files (not read back as inputs), and a bench's
+#: box.can.options (keyword arguments of the python-can interface, passed as they are)
+FREE = ("predictions", "joint", "method", "region", "software", "options")
 
 
 def _leaves(node: Any, path: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
@@ -84,7 +85,7 @@ def _mutate_at(data: dict[str, Any], rng: random.Random
     last = path[-1]
     value = parent[last]
     kind = rng.choice(("delete", "rename", "unknown_key", "junk", "junk", "junk", "nan", "inf",
-                       "string_for_number", "scale", "list_trim"))
+                       "string_for_number", "bool_for_number", "scale", "list_trim"))
     if kind == "delete" and isinstance(parent, dict):
         del parent[last]
     elif kind == "rename" and isinstance(parent, dict) and isinstance(last, str) and len(last) > 2:
@@ -97,12 +98,10 @@ def _mutate_at(data: dict[str, Any], rng: random.Random
     elif kind == "unknown_key":
         holder = parent if isinstance(parent, dict) else d
         holder["zz_" + rng.choice(("extra", "typo", "colour"))] = 1
-    elif kind in ("nan", "inf", "string_for_number"):
-        if isinstance(value, float) and not isinstance(value, bool):
-            parent[last] = {"nan": math.nan, "inf": rng.choice((math.inf, -math.inf)),
-                            "string_for_number": "12.5 V"}[kind]
-        else:
-            kind = "noop"
+    elif kind in ("nan", "inf", "string_for_number", "bool_for_number") and isinstance(
+            value, float):
+        parent[last] = {"nan": math.nan, "inf": rng.choice((math.inf, -math.inf)),
+                        "string_for_number": "12.5 V", "bool_for_number": True}[kind]
     elif kind == "scale" and isinstance(value, float | int) and not isinstance(value, bool):
         parent[last] = value * rng.choice((-1.0, 0.0, 1e-9, 1e9, 1e300))
     elif kind == "list_trim" and isinstance(value, list) and value:
@@ -110,9 +109,14 @@ def _mutate_at(data: dict[str, Any], rng: random.Random
     else:
         kind = "junk"
         parent[last] = copy.deepcopy(rng.choice(JUNK))
-    if d == data:
+    if _same(d, data):              # (False == 0.0 in Python: compare as JSON text)
         kind = "noop"
     return d, kind, path
+
+
+def _same(a: Any, b: Any) -> bool:
+    return json.dumps(a, default=str, sort_keys=True) == json.dumps(b, default=str,
+                                                                     sort_keys=True)
 
 
 def _byte_mutation(raw: bytes, rng: random.Random) -> tuple[bytes, str]:
