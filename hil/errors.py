@@ -39,3 +39,7 @@ class BenchError(ConfigError):
 
 class LogError(HilError, ValueError):
     """An MCAP log is missing, unreadable, or lacks what a metric needs."""
+
+
+class ComputeError(HilError, RuntimeError):
+    """The compute engine (a Dask scheduler, a worker, a results file) failed a job."""

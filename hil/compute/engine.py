@@ -1,0 +1,225 @@
+"""The engine: run a job's batches serially, on a local Dask cluster, or on a running scheduler.
+
+A *job* is a module-level function ``fn(common, items) -> result`` and a list of
+:class:`Batch` (an index and the items of that batch). ``common`` is what every batch
+needs (a plant, a design): it is sent to each worker once (``Client.scatter``). The
+engine yields ``(batch, result)`` as batches finish (``distributed.as_completed``),
+so that the caller writes each result at once; the order of completion does not
+matter to the numbers, which are the same bit for bit as on the serial path (each
+batch runs the same function on the same inputs, single-threaded BLAS).
+
+* ``EngineOptions(workers=0)``: the serial path, in this process, no Dask;
+* ``EngineOptions(workers=N)`` (``None``: one per core): a ``distributed.LocalCluster``
+  of ``N`` single-threaded worker processes, started and stopped by the context manager;
+* ``EngineOptions(scheduler="tcp://HOST:PORT")``: a running scheduler and its
+  workers (``docs/scale.md``); nothing is started or stopped but the client.
+
+There is no module-level state: every engine lives inside ``with open_engine(...)``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from hil.compute.progress import Progress
+from hil.errors import ComputeError
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from hil.compute.store import ResultStore
+
+#: seconds to wait for a running scheduler to answer
+CONNECT_TIMEOUT_S = 20.0
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """Where a job runs.
+
+    Attributes
+    ----------
+    workers : int or None
+        Local cluster size; ``None`` = one worker process per core, ``0`` = serial
+        (no Dask). Ignored when ``scheduler`` is given.
+    scheduler : str or None
+        Address of a running Dask scheduler (``tcp://HOST:PORT``).
+    processes : bool
+        Local cluster of processes (default) or of threads in this process (tests).
+    """
+
+    workers: int | None = None
+    scheduler: str | None = None
+    processes: bool = True
+
+    def describe(self) -> str:
+        """One line naming the engine."""
+        if self.scheduler:
+            return f"Dask scheduler {self.scheduler}"
+        if self.workers == 0:
+            return "serial (no Dask)"
+        n = self.workers if self.workers is not None else (os.cpu_count() or 1)
+        return f"local Dask cluster, {n} worker {'processes' if self.processes else 'threads'}"
+
+
+@dataclass(frozen=True)
+class Batch:
+    """One task: its index in the job and its items (any picklable value)."""
+
+    index: int
+    items: Any
+    size: int = 1
+
+
+def batches(n_items: int, per_batch: int) -> list[tuple[int, int, int]]:
+    """``(index, start, stop)`` of consecutive batches of ``per_batch`` items over ``n_items``.
+
+    The split depends on ``n_items`` and ``per_batch`` alone, so that a rerun finds
+    the same batches (what makes a results file resumable).
+    """
+    if per_batch < 1:
+        raise ComputeError(f"batch size: expected >= 1 item per batch, got {per_batch}")
+    return [(i, s, min(s + per_batch, n_items))
+            for i, s in enumerate(range(0, n_items, per_batch))]
+
+
+class Engine:
+    """A started engine (from :func:`open_engine`): :meth:`run` yields results as they finish."""
+
+    def __init__(self, options: EngineOptions, client: Any = None) -> None:
+        self.options = options
+        self._client = client
+
+    @property
+    def serial(self) -> bool:
+        """Whether batches run in this process, one after another."""
+        return self._client is None
+
+    def worker_count(self) -> int:
+        """Workers now connected (1 on the serial path)."""
+        if self._client is None:
+            return 1
+        return len(self._client.scheduler_info(n_workers=-1).get("workers", {}))
+
+    def run(self, fn: Callable[[Any, Any], Any], common: Any, todo: Sequence[Batch],
+            progress: Progress | None = None) -> Iterator[tuple[Batch, Any]]:
+        """Run ``fn(common, batch.items)`` for every batch; yield ``(batch, result)`` as each ends.
+
+        An exception in a batch propagates (the remaining tasks are cancelled);
+        ``progress`` advances by ``batch.size`` per finished batch.
+        """
+        if self._client is None:
+            for b in todo:
+                res = fn(common, b.items)
+                if progress is not None:
+                    progress.advance(b.size)
+                yield b, res
+            return
+        from distributed import as_completed
+
+        client = self._client
+        shared = client.scatter(common, broadcast=True, hash=False)
+        futures = {client.submit(fn, shared, b.items, pure=False): b for b in todo}
+        try:
+            for fut in as_completed(futures, loop=client.loop):
+                b = futures[fut]
+                res = fut.result()
+                fut.release()
+                if progress is not None:
+                    progress.advance(b.size)
+                yield b, res
+        finally:
+            pending = [f for f in futures if not f.done()]
+            if pending:
+                client.cancel(pending)
+
+
+@contextmanager
+def _quiet_dask() -> Iterator[None]:
+    """Dask's INFO chatter off while the engine runs, unless logging asks for INFO (-v)."""
+    loggers = [logging.getLogger(n) for n in ("distributed", "bokeh", "tornado")]
+    before = [lg.level for lg in loggers]
+    if logging.getLogger().getEffectiveLevel() > logging.INFO:
+        for lg in loggers:
+            lg.setLevel(logging.WARNING)
+    try:
+        yield
+    finally:
+        for lg, lv in zip(loggers, before, strict=True):
+            lg.setLevel(lv)
+
+
+@contextmanager
+def open_engine(options: EngineOptions) -> Iterator[Engine]:
+    """The engine ``options`` name, shut down (cluster included) on leaving the block.
+
+    Raises
+    ------
+    ComputeError
+        When the scheduler cannot be reached or a worker count is negative.
+    """
+    if options.scheduler is None and options.workers == 0:
+        yield Engine(options)
+        return
+    if options.workers is not None and options.workers < 0:
+        raise ComputeError(f"--workers: expected >= 0 (0 = serial), got {options.workers}")
+    from distributed import Client, LocalCluster
+
+    with ExitStack() as stack:
+        stack.enter_context(_quiet_dask())
+        if options.scheduler is not None:
+            try:
+                client = stack.enter_context(
+                    Client(options.scheduler, timeout=CONNECT_TIMEOUT_S,
+                           set_as_default=False))
+            except (OSError, TimeoutError) as exc:
+                raise ComputeError(f"--scheduler {options.scheduler}: cannot connect: "
+                                   f"{exc}") from None
+        else:
+            n = options.workers if options.workers is not None else (os.cpu_count() or 1)
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=options.processes,
+                dashboard_address=None, silence_logs=logging.ERROR))
+            client = stack.enter_context(Client(cluster, set_as_default=False))
+        yield Engine(options, client)
+
+
+def run_job(engine: Engine, fn: Callable[[Any, Any], Mapping[str, Any]], common: Any,
+            todo: Sequence[Batch], store: ResultStore, label: str,
+            progress: bool | None = None) -> pa.Table:
+    """Run the batches ``store`` lacks, write each as it finishes, and return the whole table.
+
+    Parameters
+    ----------
+    engine : Engine
+        From :func:`open_engine`.
+    fn : callable
+        ``fn(common, batch.items) -> {column: values}`` (module level, picklable).
+    common : object
+        What every batch needs, sent to each worker once.
+    todo : sequence of Batch
+        Every batch of the job (those already in ``store`` are skipped).
+    store : ResultStore
+        An entered store.
+    label : str
+        Progress line label.
+    progress : bool or None
+        Progress bar on stderr; ``None`` = only on a terminal.
+
+    Returns
+    -------
+    pyarrow.Table
+        Every batch's rows in batch order (column ``batch``), with the metadata.
+    """
+    done = store.done()
+    rest = [b for b in todo if b.index not in done]
+    total = sum(b.size for b in todo)
+    with Progress(total, label, progress, done=total - sum(b.size for b in rest)) as bar:
+        for b, cols in engine.run(fn, common, rest, bar):
+            store.write(b.index, cols)
+    return store.finish()
