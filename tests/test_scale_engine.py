@@ -153,3 +153,16 @@ def test_bad_engine_options_are_one_clear_error(capsys: pytest.CaptureFixture[st
     assert "--n: expected >= 2" in capsys.readouterr().err
     assert main([*argv[:5], "1,0", *argv[6:], "--workers", "0"]) == 2
     assert "--g-range: expected A,B with A < B" in capsys.readouterr().err
+
+
+def test_two_worker_processes_agree_bit_for_bit_with_serial() -> None:
+    serial = _map(EngineOptions(workers=0))
+    procs = _map(EngineOptions(workers=2, processes=True))
+    assert serial.re.tobytes() == procs.re.tobytes()
+
+
+def test_unreachable_scheduler_is_one_error_naming_it() -> None:
+    opts = EngineOptions(scheduler="tcp://127.0.0.1:9", connect_timeout_s=0.5)
+    with pytest.raises(ComputeError, match=r"--scheduler tcp://127\.0\.0\.1:9: cannot connect"):
+        with open_engine(opts):
+            pass

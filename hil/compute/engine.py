@@ -51,11 +51,14 @@ class EngineOptions:
         Address of a running Dask scheduler (``tcp://HOST:PORT``).
     processes : bool
         Local cluster of processes (default) or of threads in this process (tests).
+    connect_timeout_s : float
+        How long to wait for ``scheduler`` to answer, s.
     """
 
     workers: int | None = None
     scheduler: str | None = None
     processes: bool = True
+    connect_timeout_s: float = CONNECT_TIMEOUT_S
 
     def describe(self) -> str:
         """One line naming the engine."""
@@ -175,7 +178,7 @@ def open_engine(options: EngineOptions) -> Iterator[Engine]:
         if options.scheduler is not None:
             try:
                 client = stack.enter_context(
-                    Client(options.scheduler, timeout=CONNECT_TIMEOUT_S,
+                    Client(options.scheduler, timeout=options.connect_timeout_s,
                            set_as_default=False))
             except (OSError, TimeoutError) as exc:
                 raise ComputeError(f"--scheduler {options.scheduler}: cannot connect: "
