@@ -36,6 +36,7 @@ from hil import paper_values
 from hil.compute.engine import Batch, EngineOptions, open_engine
 from hil.design import load_plant
 from hil.design.stabmap import POINTS_PER_BATCH, MapSpec, map_batch
+from hil.studies.emulated import EMULATED_PER_BATCH
 
 REPO = Path(__file__).resolve().parents[1]
 PLANT = REPO / "designs" / "stage-paper.yaml"
@@ -162,8 +163,8 @@ def main() -> int:
     for w in WORKERS:
         a = project(1_000_000, cost, POINTS_PER_BATCH, ovh, eff, w)
         a1 = project(1_000_000, cost, POINTS_PER_BATCH, ovh, 1.0, w)
-        b = project(10_000, em_cost, 4, ovh, eff, w)
-        b1 = project(10_000, em_cost, 4, ovh, 1.0, w)
+        b = project(10_000, em_cost, EMULATED_PER_BATCH, ovh, eff, w)
+        b1 = project(10_000, em_cost, EMULATED_PER_BATCH, ovh, 1.0, w)
         proj["map_1000x1000"][str(w)] = a
         proj["emulated_mc_10000"][str(w)] = b
         print(f"  {w:4d} workers: 1000 x 1000 map {_fmt_s(a):>9} ({_fmt_s(a1)}), "

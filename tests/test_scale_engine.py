@@ -115,8 +115,10 @@ def test_cli_map_resumes_and_reports_skipped(tmp_path: Path,
     argv = ["design", "map", "--plant", str(PLANT), "--g-range", "0,2", "--tau-range-s",
             "0,8e-4", "--n", "4", "--workers", "0", "--batch", "5", "--out", str(out),
             "--json"]
-    assert main(argv) == 0
+    assert main([*argv, "--plot", str(tmp_path)]) == 0
     first = json.loads(capsys.readouterr().out)
+    assert (tmp_path / "stability-map.png").stat().st_size > 10_000
+    del first["plot"]
     assert first["batches"] == 4 and first["batches_skipped"] == 0
     assert main(argv) == 0
     again = json.loads(capsys.readouterr().out)

@@ -56,10 +56,27 @@ def test_variant_parameters_do_what_they_say() -> None:
         pytest.approx(nom.natural_hz, rel=1e-9)
 
 
-def test_a_heavily_loaded_stage_loses_stability() -> None:
+def test_stability_flips_where_the_loop_stability_check_says() -> None:
+    from hil.design import loop_stable, move_resonance
+
     c = _common()
-    low = variant_figures(c, {"resonance_scale": 0.4})
-    assert low["stable_continuous"] is False or low["stable"] is False
+    for kind, key in (("continuous", "stable_continuous"), ("discrete", "stable")):
+        def ok(s: float, kind: str = kind) -> bool:
+            return loop_stable(kind, move_resonance(c.plant, s), c.g, c.tau_s, c.kp, c.ki,
+                               c.timing)
+        lo, hi = 0.2, 1.0                   # unstable at 0.2, stable at 1: bisect the edge
+        assert ok(hi) and not ok(lo)
+        while hi - lo > 1e-4:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+        edge = hi
+        assert variant_figures(c, {"resonance_scale": edge * 1.01})[key] is True
+        assert variant_figures(c, {"resonance_scale": edge * 0.99})[key] is False
+
+
+def test_a_variant_that_cannot_be_built_is_a_row_with_its_error() -> None:
+    row = variant_figures(_common(), {"damping_scale": 8.0})   # zeta 1.26: no pair left
+    assert row["stable"] is None and "no complex pole pair" in row["error"]
 
 
 @pytest.mark.parametrize("text, match", [

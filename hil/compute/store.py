@@ -79,6 +79,11 @@ def rows_to_columns(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Any]]:
     return {k: [r.get(k) for r in rows] for k in keys}
 
 
+def _short(v: Any, limit: int = 120) -> str:
+    text = repr(v)
+    return text if len(text) <= limit else text[:limit - 5] + " ...]"
+
+
 def _diff(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> str | None:
     for k in sorted(set(a) | set(b)):
         va, vb = a.get(k), b.get(k)
@@ -87,7 +92,7 @@ def _diff(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> str |
             if d:
                 return d
         elif _canon(va) != _canon(vb):
-            return f"{prefix}{k}: {va!r} there, {vb!r} now"
+            return f"{prefix}{k}: {_short(va)} there, {_short(vb)} now"
     return None
 
 

@@ -30,8 +30,8 @@ from hil.loop import executive, experiments
 from hil.loop.bench import Bench
 from hil.review.metrics import tracking
 
-#: variants per task with the emulator (~0.1 s each)
-EMULATED_PER_BATCH = 4
+#: variants per task with the emulator (~0.3 s each on a busy machine)
+EMULATED_PER_BATCH = 2
 #: the emulated run: a 100 Hz triangle, one settling period and two measured
 RUN_PARAMS: dict[str, Any] = {"freq_hz": 100.0, "cycles": 2, "settle_cycles": 1}
 
