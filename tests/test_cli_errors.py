@@ -133,6 +133,24 @@ CASES: list[tuple[str, Callable[[F], list[str]], int, str]] = [
     ("suite", lambda f: ["suite", "--bench", f["missing"]], 2, r"nofile\.yaml: no such file"),
     ("suite", lambda f: ["suite", "--bench", BENCH, "--loaded-bench", BENCH, "--designs",
                          f["missing_dir"]], 2, r"no-such-dir: no such file"),
+    ("design map", lambda f: ["design", "map", "--plant", f["missing"], "--g-range", "0,1",
+                              "--tau-range-s", "0,1e-3", "--n", "3", "--workers", "0"], 2,
+     r"nofile\.yaml: cannot read"),
+    ("design map", lambda f: ["design", "map", "--plant", PLANT, "--g-range", "0,1",
+                              "--tau-range-s", "-1e-3,1e-3", "--n", "3", "--workers", "0"], 2,
+     r"--tau-range-s: expected delays >= 0 s"),
+    ("design map", lambda f: ["design", "map", "--plant", PLANT, "--g-range", "0,1",
+                              "--tau-range-s", "0,1e-3", "--n", "3", "--workers", "0",
+                              "--out", f["plain.txt"]], 2,
+     r"plain\.txt: not a readable Parquet file"),
+    ("design robust", lambda f: ["design", "robust", "--design", str(DESIGN), "--vary",
+                                 "foo=1:2", "--samples", "2", "--workers", "0"], 2,
+     r"--vary: 'foo=1:2': expected NAME=A:B"),
+    ("design robust", lambda f: ["design", "robust", "--design", f["design-badtau.yaml"],
+                                 "--vary", "gain_scale=0.8:1.2", "--samples", "2",
+                                 "--workers", "0"], 2, r"key 'dpf\.tau_s'"),
+    ("review", lambda f: ["review", f["missing_dir"], "--workers", "0"], 2,
+     r"no-such-dir: no such folder"),
 ]
 
 
@@ -142,7 +160,7 @@ def test_every_subcommand_has_a_case() -> None:
     covered = {c[0].split()[0] for c in CASES}
     design_steps = {c[0].split()[1] for c in CASES if c[0].startswith("design ")}
     assert covered == set(SUBCOMMANDS)
-    assert design_steps == {"roots", "dpf", "pi", "check", "sweep", "joint"}
+    assert design_steps == {"roots", "dpf", "pi", "check", "sweep", "joint", "map", "robust"}
 
 
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # g = 1e300
