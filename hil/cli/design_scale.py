@@ -64,8 +64,9 @@ def register(sub: Any) -> None:
     r.add_argument("--emulate", action="store_true",
                    help="also a short emulated 100 Hz triangle per variant (e_m from its log)")
     r.add_argument("--bench", default=None,
-                   help=f"bench file: the timing and the emulator (default {REPO_BENCH.name} "
-                        "of the repository)")
+                   help="bench file: the sampled loop's timing and, with --emulate, the "
+                        "emulator (default: the design file's predictions.bench for the "
+                        f"timing; the repository's benches/{REPO_BENCH.name} for --emulate)")
     r.add_argument("--out", default=None, metavar="FILE.parquet",
                    help="results table (a rerun with the same --out resumes)")
     r.add_argument("--plot", default=None, metavar="DIR",

@@ -187,7 +187,9 @@ def open_engine(options: EngineOptions) -> Iterator[Engine]:
             n = options.workers if options.workers is not None else (os.cpu_count() or 1)
             cluster = stack.enter_context(LocalCluster(
                 n_workers=n, threads_per_worker=1, processes=options.processes,
-                dashboard_address=None, silence_logs=logging.ERROR))
+                dashboard_address=None, silence_logs=logging.ERROR,
+                # no dashboard; the scheduler's own HTTP routes on a free port, not 8787
+                scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"}))
             client = stack.enter_context(Client(cluster, set_as_default=False))
         yield Engine(options, client)
 
