@@ -13,10 +13,13 @@ by side in one run:
   Carlo on 8, 64 and 512 workers.
 
 The projection is ``T(W) = N c / (W e) + (N / B) o / W``: ``N`` items of cost ``c`` each,
-``B`` items per task with ``o`` seconds of overhead per task, on ``W`` workers of the
-parallel efficiency ``e`` measured here from 1 to 2 workers (a busy shared machine
-lowers ``e``; a cluster of idle machines is nearer 1). Start-up of a cluster and the
-scheduler's own limits (about 5,000-10,000 tasks/s, see docs/scale.md) are not in it.
+``B`` items per task with ``o`` seconds of overhead per task, on ``W`` workers of
+parallel efficiency ``e``. It is printed twice: for idle workers (``c`` the CPU time an
+item took, ``e = 1``) and as this machine is now (``c`` the wall time, ``e`` measured
+from 1 to 2 workers). Each task also reports the share of a core it got while it ran
+(CPU time / wall time): on a shared machine that share, not Dask, bounds the speed-up.
+Start-up of a cluster and the scheduler's own limits (a few thousand tasks/s) are not
+in it.
 
     .venv/bin/python benchmarks/bench_scale.py [--n 60] [--json]
 """
@@ -89,8 +92,8 @@ def task_overhead(tasks: int = 400) -> float:
         return 2 * (time.perf_counter() - t0) / tasks
 
 
-def emulated_cost(runs: int = 6) -> float:
-    """Seconds per emulated robustness variant (prediction + a 3-period lockstep run), serial."""
+def emulated_cost(runs: int = 6) -> tuple[float, float]:
+    """(wall s, CPU s) per emulated robustness variant (prediction + a 3-period lockstep run)."""
     from hil.design.designfile import load_design
     from hil.design.robust import RobustCommon, sample_variants
     from hil.loop.bench import load_bench
@@ -104,9 +107,9 @@ def emulated_cost(runs: int = 6) -> float:
     variants = sample_variants({"resonance_hz": (1200.0, 1800.0),
                                 "gain_scale": (0.8, 1.2)}, samples=runs, seed=1)
     emulated_batch(common, [(0, variants[0])])                           # warm up
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     emulated_batch(common, list(enumerate(variants)))
-    return (time.perf_counter() - t0) / runs
+    return (time.perf_counter() - t0) / runs, (time.process_time() - c0) / runs
 
 
 def project(n_items: int, cost_s: float, per_batch: int, overhead_s: float,
@@ -155,29 +158,37 @@ def main() -> int:
     print(f"per-task overhead (empty tasks, 2 workers): {ovh * 1e3:.2f} ms per task per "
           f"worker = {100 * ovh / (spec.per_batch * cost):.1f} % of a {spec.per_batch}-point "
           "task")
-    em_cost = emulated_cost()
+    em_cost, em_cpu = emulated_cost()
     print(f"emulated robustness variant (prediction + 3-period 100 Hz lockstep run): "
-          f"{em_cost * 1e3:.1f} ms serial")
-    proj: dict[str, dict[str, float]] = {"map_1000x1000": {}, "emulated_mc_10000": {}}
-    print(f"projection (efficiency {eff:.2f} as measured; 1.0 in brackets):")
+          f"{em_cost * 1e3:.1f} ms wall, {em_cpu * 1e3:.1f} ms CPU, serial")
+    cpu = t_serial * sh0 / pts
+    print(f"map point: {cost * 1e3:.3f} ms wall, {cpu * 1e3:.3f} ms CPU (what an idle core takes)")
+    proj: dict[str, dict[str, dict[str, float]]] = {
+        "map_1000x1000": {"idle": {}, "as_now": {}},
+        "emulated_mc_10000": {"idle": {}, "as_now": {}}}
+    print("projection: idle workers (CPU cost, efficiency 1) | as this machine is now "
+          f"(wall cost, efficiency {eff:.2f}); per-task overhead {ovh * 1e3:.1f} ms in both")
     for w in WORKERS:
-        a = project(1_000_000, cost, POINTS_PER_BATCH, ovh, eff, w)
-        a1 = project(1_000_000, cost, POINTS_PER_BATCH, ovh, 1.0, w)
-        b = project(10_000, em_cost, EMULATED_PER_BATCH, ovh, eff, w)
-        b1 = project(10_000, em_cost, EMULATED_PER_BATCH, ovh, 1.0, w)
-        proj["map_1000x1000"][str(w)] = a
-        proj["emulated_mc_10000"][str(w)] = b
-        print(f"  {w:4d} workers: 1000 x 1000 map {_fmt_s(a):>9} ({_fmt_s(a1)}), "
-              f"10,000 emulated runs {_fmt_s(b):>9} ({_fmt_s(b1)})")
-    print(f"  (one core: map {_fmt_s(1e6 * cost)}, emulated Monte Carlo "
-          f"{_fmt_s(1e4 * em_cost)})")
+        a = project(1_000_000, cpu, POINTS_PER_BATCH, ovh, 1.0, w)
+        a_now = project(1_000_000, cost, POINTS_PER_BATCH, ovh, eff, w)
+        b = project(10_000, em_cpu, EMULATED_PER_BATCH, ovh, 1.0, w)
+        b_now = project(10_000, em_cost, EMULATED_PER_BATCH, ovh, eff, w)
+        proj["map_1000x1000"]["idle"][str(w)] = a
+        proj["map_1000x1000"]["as_now"][str(w)] = a_now
+        proj["emulated_mc_10000"]["idle"][str(w)] = b
+        proj["emulated_mc_10000"]["as_now"][str(w)] = b_now
+        print(f"  {w:4d} workers: 1000 x 1000 map {_fmt_s(a):>9} | {_fmt_s(a_now):>9};  "
+              f"10,000 emulated runs {_fmt_s(b):>9} | {_fmt_s(b_now):>9}")
+    print(f"  (one idle core: map {_fmt_s(1e6 * cpu)}, emulated Monte Carlo "
+          f"{_fmt_s(1e4 * em_cpu)})")
     if args.json:
         print(json.dumps({
             "points": pts, "serial_s": t_serial, "one_worker_s": t1, "two_workers_s": t2,
             "speedup_2_workers": speedup, "efficiency": eff,
             "cpu_share": {"serial": sh0, "1": sh1, "2": sh2}, "bit_identical": same,
-            "cost_per_point_s": cost, "task_overhead_s": ovh,
-            "emulated_variant_s": em_cost, "startup_s": {"1": up1, "2": up2},
+            "cost_per_point_s": cost, "cpu_per_point_s": cpu, "task_overhead_s": ovh,
+            "emulated_variant_s": em_cost, "emulated_variant_cpu_s": em_cpu,
+            "startup_s": {"1": up1, "2": up2},
             "projected_s": proj, "load_average": os.getloadavg()[0]}))
     return 0
 
