@@ -166,11 +166,14 @@ class ResultStore:
             self._memory[index] = table
             self._done[index] = None
             return
-        self.parts.mkdir(parents=True, exist_ok=True)
         final = self.parts / f"batch-{index:06d}.parquet"
         tmp = final.with_suffix(".tmp")
-        pq.write_table(self._schema_meta(table, {"batch": index}), tmp)
-        os.replace(tmp, final)
+        try:
+            self.parts.mkdir(parents=True, exist_ok=True)
+            pq.write_table(self._schema_meta(table, {"batch": index}), tmp)
+            os.replace(tmp, final)
+        except OSError as exc:
+            raise ComputeError(f"{final}: cannot write the batch: {exc}") from None
         self._done[index] = final
 
     def complete(self) -> bool:
@@ -200,8 +203,12 @@ class ResultStore:
         if self.path is None:
             return table
         tmp = self.path.with_name(self.path.name + ".tmp")
-        pq.write_table(table, tmp)
-        os.replace(tmp, self.path)
+        try:
+            pq.write_table(table, tmp)
+            os.replace(tmp, self.path)
+        except OSError as exc:
+            raise ComputeError(f"{self.path}: cannot write the results: {exc} (the batches "
+                               f"stay in {self.parts})") from None
         if self.parts.is_dir():
             shutil.rmtree(self.parts)
         self._final = table

@@ -291,8 +291,9 @@ def variant_figures(common: RobustCommon, params: Mapping[str, float]) -> dict[s
             "e_m_100hz_pct": predicted_em_pct(model, kp, ki) if stable else math.nan,
             "error": None,
         })
-    except HilError as exc:
-        row.update({"stable": None, "error": str(exc)})
+    except (HilError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        # one variant that cannot be built or analysed is a row with its error, not a crash
+        row.update({"stable": None, "error": f"{type(exc).__name__}: {exc}"})
     return row
 
 

@@ -124,10 +124,12 @@ class MapResult:
         it = np.asarray(table.column("i_tau").to_numpy(), dtype=int)
         re = np.full((n, n), np.nan)
         fr = np.full((n, n), np.nan)
+        have = np.zeros((n, n), dtype=bool)
         re[ig, it] = table.column("re").to_numpy()
         fr[ig, it] = table.column("freq_hz").to_numpy()
-        if np.isnan(re).any():
-            raise DesignError(f"the map table lacks {int(np.isnan(re).sum())} grid points")
+        have[ig, it] = True
+        if not have.all():
+            raise DesignError(f"the map table lacks {int((~have).sum())} grid points")
         g, tau = spec.axes()
         return cls(g=g, tau_s=tau, re=re, freq_hz=fr)
 
