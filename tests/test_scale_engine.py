@@ -168,3 +168,33 @@ def test_unreachable_scheduler_is_one_error_naming_it() -> None:
     with pytest.raises(ComputeError, match=r"--scheduler tcp://127\.0\.0\.1:9: cannot connect"):
         with open_engine(opts):
             pass
+
+
+def test_workers_0_runs_without_importing_dask(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys; from hil.cli import main; "
+            f"rc = main(['design', 'map', '--plant', {str(PLANT)!r}, '--g-range', '0,1', "
+            "'--tau-range-s', '0,1e-3', '--n', '2', '--workers', '0', '--json']); "
+            "print('DASK' if 'distributed' in sys.modules else 'NO-DASK', rc)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    assert out.strip().splitlines()[-1] == "NO-DASK 0"
+
+
+def test_cli_on_a_running_scheduler_gives_the_serial_table(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from distributed import LocalCluster
+
+    argv = ["design", "map", "--plant", str(PLANT), "--g-range", "-0.5,3", "--tau-range-s",
+            "0,1e-3", "--n", "5", "--batch", "4", "--json"]
+    assert main([*argv, "--workers", "0", "--out", str(tmp_path / "s.parquet")]) == 0
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        assert main([*argv, "--scheduler", cluster.scheduler_address,
+                     "--out", str(tmp_path / "d.parquet")]) == 0
+    info = [json.loads(x) for x in capsys.readouterr().out.strip().splitlines()]
+    assert info[1]["engine"] == f"Dask scheduler {cluster.scheduler_address}"
+    a, b = pq.read_table(tmp_path / "s.parquet"), pq.read_table(tmp_path / "d.parquet")
+    assert a.equals(b) and a.num_rows == 25
