@@ -132,3 +132,32 @@ def test_emulated_runs_agree_with_their_prediction(capsys: pytest.CaptureFixture
     em_pred = worst["e_m_100hz_pct"]["value"]
     em_emul = worst["e_m_emulated_pct"]["value"]
     assert np.isfinite(em_emul) and 0.5 * em_pred < em_emul < 2.0 * em_pred + 0.5
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_predicted_em_and_flat_band_agree_with_independent_methods(seed: int) -> None:
+    """e_m from the harmonics == e_m of the closed-loop recurrence run to steady state
+    (shift search by hil.review.signals.best_shift); the flat band == a dense grid's."""
+    from hil.design.predict_dt import closed_loop, discrete_model
+    from hil.design.robust import flat_band_hz, predicted_em_pct
+    from hil.review.signals import best_shift
+
+    c = _common()
+    vary = parse_vary("resonance_hz=1100:1800,damping_scale=0.6:1.8,gain_scale=0.85:1.15")
+    for prm in sample_variants(vary, samples=2, seed=seed):
+        p = plant_variant(c.plant, prm)
+        cl = closed_loop(p, c.g, c.tau_s, c.kp, c.ki, c.timing)
+        rho = cl.spectral_radius()
+        assert rho < 1
+        model = discrete_model(p, c.g, c.tau_s, c.timing)
+        period = 200                                   # 100 Hz at 20 kHz
+        settle = int(np.ceil(np.log(1e-13) / np.log(rho) / period)) + 1
+        j = np.arange(period * (settle + 1))
+        r = 1.0 - 2.0 * np.abs(2.0 * (j % period) / period - 1.0)
+        y = cl.simulate(r)
+        tr = best_shift(r[-period:], y[-period:], period)
+        assert predicted_em_pct(model, c.kp, c.ki) == pytest.approx(tr.e_m_pct, rel=1e-6)
+        w = np.logspace(0, np.log10(np.pi / c.timing.ts_s), 200_000)
+        db = 20 * np.log10(np.abs(model.closed(c.kp, c.ki, w)))
+        first = w[np.flatnonzero(np.abs(db) > 1.0)[0]] / (2 * np.pi)
+        assert flat_band_hz(model, c.kp, c.ki) == pytest.approx(first, rel=1e-3)
