@@ -12,15 +12,19 @@ COB-IDs (CiA 301 pre-defined connection set) for node ``N``:
 frame      COB-ID       DLC   payload (little-endian)
 =========  ===========  ====  =====================================
 NMT        0x000        2     command u8, node u8
-SYNC       0x080        0/1   optional counter u8 (1..240)
+SYNC       0x080        0     (1 with ``box.sync_counter``: counter u8, 1..240)
 COMMAND    0x200 + N    4     DAC code i16, sequence u16   (RPDO1)
 SAMPLE     0x180 + N    6     ADC code i16, sequence u16, status u16 (TPDO1)
 HEARTBEAT  0x700 + N    1     NMT state u8
+SDO req.   0x600 + N    8     command u8, index u16, sub-index u8, data u32 (expedited)
+SDO resp.  0x580 + N    8     the same (:mod:`drivers.emulator.sdo` answers them)
 =========  ===========  ====  =====================================
 
 Converter codes are unsigned (0 .. 2**bits - 1, as :class:`drivers.base.BoxInfo`
 computes them); on the wire they are int16 in offset binary, left-justified as
-CiA 401 does: ``wire = (code - 2**(bits-1)) << (16 - bits)``.
+CiA 401 does: ``wire = (code - 2**(bits-1)) << (16 - bits)``. In volts that is
+``wire * scale + offset`` (:func:`volts_scaling`), which the DBC's ``DacCode`` and
+``AdcCode`` carry for the default bench's converters (0..10 V, 16 bits).
 """
 
 from __future__ import annotations
@@ -44,13 +48,17 @@ SYNC_ID = 0x080
 COMMAND_BASE = 0x200
 SAMPLE_BASE = 0x180
 HEARTBEAT_BASE = 0x700
+SDO_REQUEST_BASE = 0x600
+SDO_RESPONSE_BASE = 0x580
 
 #: payload lengths, bytes
 NMT_DLC = 2
-SYNC_DLC = 1            # 0 when the SYNC counter is off
+SYNC_DLC = 0            # as the DBC declares it
+SYNC_COUNTER_DLC = 1    # with box.sync_counter: the CiA 301 counter byte
 COMMAND_DLC = 4
 SAMPLE_DLC = 6
 HEARTBEAT_DLC = 1
+SDO_DLC = 8
 
 #: precompiled layouts (shared, immutable)
 NMT = struct.Struct("<BB")
@@ -58,6 +66,7 @@ SYNC = struct.Struct("<B")
 COMMAND = struct.Struct("<hH")
 SAMPLE = struct.Struct("<hHH")
 HEARTBEAT = struct.Struct("<B")
+SDO = struct.Struct("<BHBI")
 
 #: SYNC counter range of CiA 301
 SYNC_COUNTER_MAX = 240
@@ -109,6 +118,8 @@ class CobIds:
     command: int
     sample: int
     heartbeat: int
+    sdo_request: int
+    sdo_response: int
 
 
 def cob_ids(node_id: int) -> CobIds:
@@ -116,7 +127,8 @@ def cob_ids(node_id: int) -> CobIds:
     if not 1 <= node_id <= 127:
         raise BoxError(f"CANopen node id must be in 1..127, got {node_id}")
     return CobIds(node_id, NMT_ID, SYNC_ID, COMMAND_BASE + node_id, SAMPLE_BASE + node_id,
-                  HEARTBEAT_BASE + node_id)
+                  HEARTBEAT_BASE + node_id, SDO_REQUEST_BASE + node_id,
+                  SDO_RESPONSE_BASE + node_id)
 
 
 def code_offset(bits: int) -> int:
@@ -137,6 +149,17 @@ def code_to_wire(code: int, bits: int) -> int:
 def wire_to_code(wire: int, bits: int) -> int:
     """int16 wire value -> unsigned converter code."""
     return (wire >> wire_shift(bits)) + code_offset(bits)
+
+
+def volts_scaling(min_v: float, max_v: float, bits: int) -> tuple[float, float]:
+    """``(scale, offset)`` of a converter's int16 wire value in volts: ``V = wire*scale + offset``.
+
+    What a DBC signal's factor and offset are for a box with this range and
+    resolution (``drivers/box.dbc`` carries those of 0..10 V, 16 bits). Exact
+    for every code: ``min_v + code * (max_v - min_v) / (2**bits - 1)``.
+    """
+    lsb = (max_v - min_v) / ((1 << bits) - 1)
+    return lsb / (1 << wire_shift(bits)), min_v + code_offset(bits) * lsb
 
 
 @dataclass(frozen=True, slots=True)
@@ -213,8 +236,9 @@ def decode_sync(data: bytes | bytearray) -> int | None:
     """SYNC payload -> counter or None."""
     if len(data) == 0:
         return None
-    if len(data) != SYNC_DLC:
-        raise BoxError(f"SYNC frame: expected 0 or {SYNC_DLC} data bytes, got {len(data)}")
+    if len(data) != SYNC_COUNTER_DLC:
+        raise BoxError(f"SYNC frame: expected 0 or {SYNC_COUNTER_DLC} data bytes, "
+                       f"got {len(data)}")
     return int(data[0])
 
 

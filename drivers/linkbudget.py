@@ -102,7 +102,8 @@ def cycle_frames(cycle: str, sync_counter: bool, fd: bool) -> tuple[FrameBits, .
     """The frames of one loop cycle of the protocol."""
     frames = [frame_bits(codec.COMMAND_DLC, fd, "COMMAND")]
     if cycle == "canopen":
-        frames.append(frame_bits(codec.SYNC_DLC if sync_counter else 0, fd, "SYNC"))
+        sync_len = codec.SYNC_COUNTER_DLC if sync_counter else codec.SYNC_DLC
+        frames.append(frame_bits(sync_len, fd, "SYNC"))
     frames.append(frame_bits(codec.SAMPLE_DLC, fd, "SAMPLE"))
     return tuple(frames)
 

@@ -41,23 +41,27 @@ def test_dbc_ids_and_lengths_are_the_codecs() -> None:
     assert by_name["COMMAND"].length == codec.COMMAND.size == codec.COMMAND_DLC
     assert by_name["SAMPLE"].length == codec.SAMPLE.size == codec.SAMPLE_DLC
     assert by_name["HEARTBEAT"].length == codec.HEARTBEAT_DLC
-    assert by_name["SYNC"].length == codec.SYNC_DLC
+    assert by_name["SYNC"].length == codec.SYNC_DLC == 0
+    assert by_name["SDO_REQUEST"].frame_id == ids.sdo_request == 0x601
+    assert by_name["SDO_RESPONSE"].frame_id == ids.sdo_response == 0x581
+    assert by_name["SDO_REQUEST"].length == by_name["SDO_RESPONSE"].length == codec.SDO.size
     assert codec.cob_ids(42).sample == 0x180 + 42
 
 
 @given(int16, uint16)
 def test_command_codec_vs_dbc(wire: int, seq: int) -> None:
     data = codec.encode_command(wire, seq)
-    assert DB.decode_message("COMMAND", data) == {"DacCode": wire, "CommandSeq": seq}
+    assert DB.decode_message("COMMAND", data, scaling=False) == {"DacCode": wire,
+                                                                 "CommandSeq": seq}
     assert codec.decode_command(DB.encode_message("COMMAND",
-                                                  {"DacCode": wire, "CommandSeq": seq})) \
-        == (wire, seq)
+                                                  {"DacCode": wire, "CommandSeq": seq},
+                                                  scaling=False)) == (wire, seq)
 
 
 @given(st.binary(min_size=6, max_size=6))
 def test_sample_codec_vs_dbc_on_random_bytes(data: bytes) -> None:
     wire, seq, status = codec.decode_sample(data)
-    d = DB.decode_message("SAMPLE", data)
+    d = DB.decode_message("SAMPLE", data, scaling=False)
     assert (d["AdcCode"], d["SampleSeq"]) == (wire, seq)
     for name, bit in STATUS_SIGNALS.items():
         assert d[name] == int(bool(status & bit)), name
@@ -71,12 +75,13 @@ def test_sample_encode_vs_dbc(wire: int, seq: int, status: int) -> None:
     sig = {name: int(bool(status & bit)) for name, bit in STATUS_SIGNALS.items()}
     sig.update(AdcCode=wire, SampleSeq=seq, StatusReserved=(status >> 5) & 1,
                StatusHigh=status >> 8)
-    assert DB.encode_message("SAMPLE", sig) == codec.encode_sample(wire, seq, status)
+    assert DB.encode_message("SAMPLE", sig, scaling=False) == codec.encode_sample(wire, seq,
+                                                                                  status)
 
 
 @given(st.binary(min_size=4, max_size=4))
 def test_command_decode_vs_dbc_on_random_bytes(data: bytes) -> None:
-    d = DB.decode_message("COMMAND", data)
+    d = DB.decode_message("COMMAND", data, scaling=False)
     assert codec.decode_command(data) == (d["DacCode"], d["CommandSeq"])
 
 
@@ -85,8 +90,9 @@ def test_heartbeat_and_sync_vs_dbc(byte: int) -> None:
     data = bytes([byte])
     assert codec.decode_heartbeat(data) == DB.decode_message("HEARTBEAT", data,
                                                             decode_choices=False)["NmtState"]
-    assert codec.decode_sync(data) == DB.decode_message("SYNC", data)["SyncCounter"]
+    assert codec.decode_sync(data) == byte          # the counter byte (box.sync_counter)
     assert codec.decode_sync(b"") is None
+    assert DB.decode_message("SYNC", b"") == {}
 
 
 @given(st.integers(0, 255), st.integers(0, 127))
@@ -151,3 +157,36 @@ def test_wrong_lengths_name_the_frame(fn: object, n: int, name: str) -> None:
 def test_node_id_range() -> None:
     with pytest.raises(BoxError, match=r"node id must be in 1\.\.127, got 128"):
         codec.cob_ids(128)
+
+
+@given(st.integers(0, 0xFFFF), st.booleans())
+def test_dbc_volts_are_the_drivers_volts_on_the_default_bench(code: int, dac: bool) -> None:
+    """The DBC's factor and offset (unit V) turn a wire value into what the driver computes."""
+    import yaml
+
+    raw = yaml.safe_load((codec.DBC_PATH.parents[1] / "benches" / "emulated.yaml").read_text())
+    cfg = box_config_from_mapping(raw["box"], "benches/emulated.yaml")
+    conv = cfg.dac if dac else cfg.adc
+    msg, sig = ("COMMAND", "DacCode") if dac else ("SAMPLE", "AdcCode")
+    s = DB.get_message_by_name(msg).get_signal_by_name(sig)
+    assert s.unit == "V"
+    scale, offset = codec.volts_scaling(conv.min_v, conv.max_v, conv.bits)
+    assert s.scale == pytest.approx(scale, rel=1e-15)
+    assert s.offset == pytest.approx(offset, rel=1e-15)
+    wire = codec.code_to_wire(code, conv.bits)
+    data = (codec.encode_command(wire, 7) if dac else codec.encode_sample(wire, 7, 0))
+    volts = DB.decode_message(msg, data)[sig]
+    fmt = codec.WireFormat.of_box(cfg)
+    expect = conv.min_v + code * (conv.max_v - conv.min_v) / ((1 << conv.bits) - 1)
+    assert volts == pytest.approx(expect, abs=1e-9)
+    if not dac:
+        assert volts == pytest.approx(fmt.adc_min_v + code * fmt.adc_lsb_v, abs=1e-9)
+
+
+@given(st.integers(1, 16), st.floats(-10, 0), st.floats(0.5, 20), st.data())
+def test_volts_scaling_matches_the_code_formula(bits: int, lo: float, span: float,
+                                                data: st.DataObject) -> None:
+    code = data.draw(st.integers(0, (1 << bits) - 1))
+    scale, offset = codec.volts_scaling(lo, lo + span, bits)
+    v = codec.code_to_wire(code, bits) * scale + offset
+    assert v == pytest.approx(lo + code * span / ((1 << bits) - 1), abs=1e-9)
