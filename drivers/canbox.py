@@ -9,7 +9,10 @@ Two cycles (``box.cycle``), both CiA 301/401 shaped (see ``drivers/box.dbc``):
 The driver opens the bus with the bench's keyword arguments, starts the node
 (NMT start) and waits for its heartbeat (0x700+N), then runs the cycle. A
 sample answering an older sequence number is *late*, a cycle without a sample
-within ``timeout_s`` is *lost*, a frame that fails to decode is *bad*.
+within ``timeout_s`` is *lost*, a frame that fails to decode is *bad*. With
+``box.check_identity`` it first reads the box's device type, heartbeat time,
+identity and PDO mapping by SDO (:mod:`drivers.sdo`) and refuses a box whose
+mapping is not the one :mod:`drivers.codec` packs, naming the object.
 
 The driver knows nothing of what is at the far end of the bus. Whoever
 composes a bench (:mod:`hil.loop.boxes`) may hand it a *peer*: an object it
@@ -29,7 +32,7 @@ from typing import Any, Protocol
 
 import can
 
-from drivers import codec
+from drivers import codec, objects, sdo
 from drivers.base import Box, BoxInfo, Health, Sample
 from drivers.bus import open_bus
 from drivers.config import BoxConfig
@@ -83,6 +86,7 @@ class CanBox(Box):
         self.bad = 0
         self.last_heartbeat_ns: int | None = None
         self.nmt_state: int | None = None
+        self.identity: dict[str, int] = {}   #: 0x1018 as read at start (check_identity)
         self._fast = False
         self._stash: deque[can.Message] = deque()   # samples health() found before a read
         self._sync_plain = can.Message(arbitration_id=codec.SYNC_ID, is_extended_id=False,
@@ -100,10 +104,11 @@ class CanBox(Box):
         self.last_heartbeat_ns = self.nmt_state = None
         self._stash.clear()
         if self.cfg.can.filters is None:
+            auto = [self.ids.sample, self.ids.heartbeat]
+            if self.cfg.check_identity:
+                auto.append(self.ids.sdo_response)
             filters: list[dict[str, Any]] | None = [
-                {"can_id": self.ids.sample, "can_mask": 0x7FF, "extended": False},
-                {"can_id": self.ids.heartbeat, "can_mask": 0x7FF, "extended": False},
-            ]
+                {"can_id": i, "can_mask": 0x7FF, "extended": False} for i in auto]
         else:
             filters = [f.as_dict() for f in self.cfg.can.filters] or None
         if self.companion is not None:
@@ -170,10 +175,73 @@ class CanBox(Box):
             self._close_after_failure()
             raise BoxError(f"{self.cfg.source}: {self.where}: reports NMT state {state}, not "
                            "operational (5), after NMT start")
+        if self.cfg.check_identity:
+            try:
+                self._check_identity()
+            except BoxError:
+                self._close_after_failure()
+                raise
         c = self.cfg
         return BoxInfo(name=self.where, dac_min_v=c.dac.min_v, dac_max_v=c.dac.max_v,
                        dac_bits=c.dac.bits, adc_min_v=c.adc.min_v, adc_max_v=c.adc.max_v,
                        adc_bits=c.adc.bits, safe_v=self.safe_v)
+
+    # ------------------------------------------------------------ identity (SDO)
+    def _upload(self, index: int, sub: int) -> int:
+        """One expedited SDO upload from the box (stepping the peer while it waits)."""
+        bus = self._require_bus()
+        where = f"{self.cfg.source}: {self.where}"
+        self._send(can.Message(arbitration_id=self.ids.sdo_request, is_extended_id=False,
+                               data=sdo.upload_request(index, sub)))
+        deadline = time.monotonic() + self.cfg.heartbeat_timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            if self.peer is not None:
+                self.peer.service()
+            msg = bus.recv(0.0 if self.peer is not None else min(left, _HB_POLL_S))
+            if msg is None:
+                continue
+            if msg.arbitration_id != self.ids.sdo_response or msg.is_error_frame:
+                self._dispatch_other(msg)
+                continue
+            self.received += 1
+            value = sdo.parse_upload(msg.data, index, sub, where)
+            if value is not None:
+                return value
+        raise BoxError(f"{where}: no SDO answer (COB-ID {self.ids.sdo_response:#05x}) for "
+                       f"object {objects.name(index, sub)} within heartbeat_timeout_s = "
+                       f"{self.cfg.heartbeat_timeout_s} s (box.check_identity is on: does the "
+                       "box have an SDO server?)")
+
+    def _check_identity(self) -> None:
+        """Device type, heartbeat time and PDO mapping as this driver's codec expects."""
+        where = f"{self.cfg.source}: {self.where}: box.check_identity"
+        dev = self._upload(0x1000, 0)
+        if dev & 0xFFFF != objects.DEVICE_TYPE & 0xFFFF:
+            raise BoxError(f"{where}: object {objects.name(0x1000, 0)}: expected the CiA 401 "
+                           f"profile (low 16 bits 401), got {dev:#010x}")
+        hb_ms = self._upload(0x1017, 0)
+        timeout_ms = self.cfg.heartbeat_timeout_s * 1000
+        if not 0 < hb_ms < timeout_ms:
+            raise BoxError(f"{where}: object {objects.name(0x1017, 0)} = {hb_ms} ms: expected "
+                           f"a heartbeat faster than heartbeat_timeout_s = "
+                           f"{self.cfg.heartbeat_timeout_s} s (and not 0 = off)")
+        keys = ("vendor_id", "product_code", "revision", "serial")
+        self.identity = {"device_type": dev, "heartbeat_ms": hb_ms}
+        for sub, key in enumerate(keys, 1):
+            try:
+                self.identity[key] = self._upload(0x1018, sub)
+            except sdo.SdoAbort:      # CiA 301: only the vendor id is mandatory
+                if sub == 1:
+                    raise
+        for (index, sub), (want, _) in sorted(objects.expected_pdo(self.cfg).items()):
+            got = self._upload(index, sub)
+            if index in (0x1400, 0x1800) and sub == 1:
+                got &= 0x7FF | 1 << 31   # COB-ID: bit 31 set = PDO not valid; bits 29-30 free
+            if got != want:
+                raise BoxError(f"{where}: object {objects.name(index, sub)}: expected "
+                               f"{want:#010x}, got {got:#010x} (the frame layout of "
+                               "drivers/box.dbc needs this mapping)")
+        log.info("%s: identity %s, PDO mapping as expected", self.where, self.identity)
 
     def _close_after_failure(self) -> None:
         self._open = False

@@ -8,6 +8,8 @@ The bench file's ``box:`` section is read into these by the bench package
       cycle: compact               # canopen: COMMAND, SYNC, SAMPLE | compact: COMMAND=SYNC, SAMPLE
       node_id: 1                   # CANopen node id, 1..127
       sync_counter: false          # canopen cycle: send the CiA 301 SYNC counter byte
+      check_identity: false        # at start read the box's identity and PDO mapping by SDO
+                                   # and refuse a mapping other than the codec's
       can:                         # passed to can.Bus explicitly
         interface: virtual         # any python-can interface: socketcan, pcan, kvaser, vector,
                                    # virtual, udp_multicast, ...
@@ -123,6 +125,7 @@ class BoxConfig:
     dac: Converter
     adc: Converter
     source: str
+    check_identity: bool = False   #: read 0x1000/0x1017/0x1018 and the PDO objects at start
 
     @property
     def wire(self) -> PhysicalLink | None:

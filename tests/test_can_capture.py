@@ -18,11 +18,13 @@ from hil.loop.executive import run
 DB: Any = cantools.database.load_file(str(codec.DBC_PATH))
 
 
-def capture_run(tmp_path: Path, cycle: str, out_name: str) -> tuple[Path, int]:
+def capture_run(tmp_path: Path, cycle: str, out_name: str,
+                check_identity: bool = False) -> tuple[Path, int]:
     """Run a short step on the in-process emulator while a plain python-can virtual bus on the
     same channel hands every frame to ``can.Logger``; returns the log and the frame count."""
     channel = f"capture-{cycle}-{out_name}"
-    b = bench(tmp_path, box={"cycle": cycle, "can": {"channel": channel}})
+    b = bench(tmp_path, box={"cycle": cycle, "can": {"channel": channel},
+                             "check_identity": check_identity})
     exp = experiments.make("step", {"duration_s": 0.005, "ramp_s": 0.002, "settle_s": 0.002})
     log = tmp_path / out_name
     with can.Bus(interface="virtual", channel=channel, receive_own_messages=False) as tap:
@@ -39,7 +41,8 @@ def capture_run(tmp_path: Path, cycle: str, out_name: str) -> tuple[Path, int]:
 @pytest.mark.parametrize(("cycle", "suffix"), [("canopen", ".log"), ("compact", ".asc")])
 def test_every_frame_of_a_run_decodes_with_the_dbc(tmp_path: Path, cycle: str,
                                                    suffix: str) -> None:
-    log, n = capture_run(tmp_path, cycle, "traffic" + suffix)
+    check = cycle == "canopen"            # with the SDO reads of box.check_identity
+    log, n = capture_run(tmp_path, cycle, "traffic" + suffix, check_identity=check)
     by_id = {m.frame_id: m for m in DB.messages}
     seen: dict[str, int] = {}
     read = 0
@@ -56,7 +59,11 @@ def test_every_frame_of_a_run_decodes_with_the_dbc(tmp_path: Path, cycle: str,
     assert seen["SAMPLE"] == steps                       # one sample answers each command
     assert seen.get("SYNC", 0) == (steps if cycle == "canopen" else 0)
     assert seen["NMT"] == 1 and seen["HEARTBEAT"] >= 2   # start, boot-up + operational
-    assert set(seen) <= {"NMT", "SYNC", "COMMAND", "SAMPLE", "HEARTBEAT"}
+    sdo = {"SDO_REQUEST", "SDO_RESPONSE"}
+    if check:
+        assert seen["SDO_REQUEST"] == seen["SDO_RESPONSE"] >= 15
+    assert set(seen) <= {"NMT", "SYNC", "COMMAND", "SAMPLE", "HEARTBEAT"} | (sdo if check
+                                                                            else set())
 
 
 def test_captured_samples_decode_to_the_logged_volts(tmp_path: Path) -> None:

@@ -24,6 +24,9 @@ sent), ``corrupt_rate`` (sent one byte short: fails to decode),
 after the next cycle's sample), ``duplicate_rate`` (sent twice);
 ``heartbeat_stop_at_cycle`` silences the heartbeat from that SYNC on. The
 sensor freeze is the stage's (it sets ``SENSOR_FROZEN``).
+
+SDO requests (0x600+N) are answered by :mod:`drivers.emulator.sdo` from the box's
+object dictionary (:mod:`drivers.objects`): identity, heartbeat time, PDO mapping.
 """
 
 from __future__ import annotations
@@ -41,8 +44,10 @@ from drivers import codec
 from drivers.bus import open_bus
 from drivers.config import BoxConfig
 from drivers.emulator.config import FaultConfig
+from drivers.emulator.sdo import SdoServer
 from drivers.errors import LinkError
 from drivers.linkbudget import budget
+from drivers.objects import box_objects
 from drivers.vbus import FastVirtualBus
 
 log = logging.getLogger(__name__)
@@ -99,6 +104,7 @@ class EmulatorNode:
         self._rng = random.Random(self.faults.seed)
         self._frame_faults = self.faults.frame_faults
         self._hb_stop_at = self.faults.heartbeat_stop_at_cycle if self.faults.enabled else None
+        self.sdo = SdoServer(box_objects(cfg))   #: answers 0x600+N (drivers/emulator/sdo.py)
         self._reset_protocol()
 
     def _reset_protocol(self) -> None:
@@ -215,6 +221,11 @@ class EmulatorNode:
                 self._on_sync()
         elif aid == codec.NMT_ID:
             self._nmt(msg)
+        elif aid == self.ids.sdo_request and self.state != codec.NmtState.STOPPED:
+            reply = self.sdo.answer(msg.data)
+            if reply is not None:
+                self._send(can.Message(arbitration_id=self.ids.sdo_response,
+                                       is_extended_id=False, data=reply, check=False))
 
     def _nmt(self, msg: can.Message) -> None:
         if len(msg.data) != codec.NMT_DLC:
@@ -308,4 +319,5 @@ def _node_bus(cfg: BoxConfig) -> can.BusABC:
         {"can_id": codec.NMT_ID, "can_mask": 0x7FF, "extended": False},
         {"can_id": codec.SYNC_ID, "can_mask": 0x7FF, "extended": False},
         {"can_id": codec.COMMAND_BASE + cfg.node_id, "can_mask": 0x7FF, "extended": False},
+        {"can_id": codec.SDO_REQUEST_BASE + cfg.node_id, "can_mask": 0x7FF, "extended": False},
     ])

@@ -258,6 +258,8 @@ class Box(Strict):
                                                  "'compact'")
     node_id: int = Field(1, ge=1, le=127, description="a CANopen node id in 1..127")
     sync_counter: bool = False
+    check_identity: bool = Field(False, description="at start, read the box's CANopen identity "
+                                 "and PDO mapping by SDO and refuse another mapping")
     can: Can = Field(description="a mapping {interface, channel, ...}")
     link: Link = Field(default_factory=Link)
     timeout_s: float = Field(0.01, gt=0.0, le=60.0)

@@ -45,7 +45,7 @@ def box_config_from_mapping(data: Any, source: str) -> BoxConfig:
                       max_bus_load=m.link.max_bus_load)
     return BoxConfig(m.backend, m.cycle, m.node_id, m.sync_counter, can_cfg, link, m.timeout_s,
                      m.heartbeat_timeout_s, m.heartbeat_period_s, _converter(m.dac),
-                     _converter(m.adc), source)
+                     _converter(m.adc), source, m.check_identity)
 
 
 def box_config(bench: Bench) -> BoxConfig:
