@@ -28,7 +28,7 @@ import logging
 import time
 from collections import deque
 from contextlib import AbstractContextManager
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import can
 
@@ -37,6 +37,7 @@ from drivers.base import Box, BoxInfo, Health, Sample
 from drivers.bus import open_bus
 from drivers.config import BoxConfig
 from drivers.errors import BoxError, LinkError
+from drivers.tap import FrameSink, TappedBus
 from drivers.vbus import FastVirtualBus
 
 log = logging.getLogger(__name__)
@@ -87,6 +88,8 @@ class CanBox(Box):
         self.last_heartbeat_ns: int | None = None
         self.nmt_state: int | None = None
         self.identity: dict[str, int] = {}   #: 0x1018 as read at start (check_identity)
+        #: set before opening: every frame sent and received goes to it (drivers.tap)
+        self.frame_sink: FrameSink | None = None
         self._fast = False
         self._stash: deque[can.Message] = deque()   # samples health() found before a read
         self._sync_plain = can.Message(arbitration_id=codec.SYNC_ID, is_extended_id=False,
@@ -114,8 +117,11 @@ class CanBox(Box):
         if self.companion is not None:
             self.companion.__enter__()
         try:
-            self._bus = open_bus(self.cfg, filters)
-            self._fast = isinstance(self._bus, FastVirtualBus)
+            bus = open_bus(self.cfg, filters)
+            self._fast = isinstance(bus, FastVirtualBus) and self.frame_sink is None
+            if self.frame_sink is not None:
+                bus = cast(can.BusABC, TappedBus(bus, self.frame_sink))
+            self._bus = bus
         except BaseException:
             if self.companion is not None:
                 self.companion.__exit__(None, None, None)
@@ -124,7 +130,7 @@ class CanBox(Box):
             try:
                 self.peer.open()
             except BaseException:
-                self._bus.shutdown()
+                bus.shutdown()
                 self._bus = None
                 raise
 

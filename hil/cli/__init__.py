@@ -21,7 +21,7 @@ from hil.errors import HilError
 #: subcommand modules, in the order ``hil --help`` lists them
 SUBCOMMANDS: tuple[str, ...] = (
     "design", "link", "emulator", "run", "metrics", "report", "compare", "suite", "schema",
-    "review",
+    "review", "export",
 )
 
 

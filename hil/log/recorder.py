@@ -3,7 +3,8 @@
 Layout (the cross-team contract): ``/loop`` (``hil_msgs/msg/Loop``, ros2msg
 schema, CDR messages: Foxglove decodes and plots CDR natively, and a fixed
 struct layout packs in one call and reads back with one ``numpy.frombuffer``),
-``/timing`` (``hil_msgs/msg/Timing``, real-time runs), ``/events``
+``/timing`` (``hil_msgs/msg/Timing``, real-time runs), ``/can`` (every CAN frame, with
+``can_frames``: :mod:`hil.log.canframes`), ``/events``
 (``foxglove.Log``, JSON), metadata ``hil.run`` and ``hil.result``, and
 attachments.
 
@@ -64,6 +65,7 @@ from mcap.records import (
 
 from hil import __version__
 from hil.errors import LogError
+from hil.log.canframes import CAN_SCHEMA_NAME, CAN_SCHEMA_TEXT, CAN_STRUCT, CAN_TOPIC
 from hil.log.schema import (
     LOOP_SCHEMA_NAME,
     LOOP_SCHEMA_TEXT,
@@ -106,7 +108,9 @@ _TIMING_LEN = _TIMING_REC.size - 9
 _CDR = b"\x00\x01\x00\x00"
 # Chunk record head: opcode, length, start, end, uncompressed size, crc, compression length
 _CHUNK_HEAD = struct.Struct("<BQQQQII")
-LOOP_CH, TIMING_CH, EVENTS_CH = 1, 2, 3
+LOOP_CH, TIMING_CH, EVENTS_CH, CAN_CH = 1, 2, 3, 4
+_CAN_REC = struct.Struct(_MSG_HDR + CAN_STRUCT.format[1:])
+_CAN_LEN = _CAN_REC.size - 9
 
 
 @dataclass
@@ -138,6 +142,8 @@ class Recorder:
         False writes each chunk inline on the caller's thread (what a real-time run does,
         with small chunks: no GIL shared with a writer thread); a failed write is reported
         by :meth:`close` either way.
+    can_frames : bool
+        Add the ``/can`` channel (:meth:`can_frame`).
     writer_priority : int
         SCHED_FIFO priority of the writer thread (0: unchanged). A real-time loop at
         SCHED_FIFO needs its writer at real-time priority too: a writer preempted by
@@ -146,7 +152,7 @@ class Recorder:
 
     def __init__(self, path: Path, start_unix_ns: int, ts_ns: int, chunk_steps: int = 1000,
                  queue_chunks: int = 64, threaded: bool = True,
-                 writer_priority: int = 0) -> None:
+                 writer_priority: int = 0, can_frames: bool = False) -> None:
         self.path = Path(path)
         self.start_unix_ns = int(start_unix_ns)
         self.ts_ns = int(ts_ns)
@@ -158,6 +164,9 @@ class Recorder:
         self.messages = 0              #: messages handed to the writer
         self._loop: list[bytes] = []
         self._timing: list[bytes] = []
+        self._can: list[bytes] = []
+        self.can_frames = can_frames
+        self._can_seq = 0
         self._backlog: list[tuple[Any, ...]] = []
         self._q: queue.Queue[tuple[Any, ...] | None] = queue.Queue(maxsize=queue_chunks)
         self._thread: threading.Thread | None = None
@@ -209,6 +218,11 @@ class Recorder:
             Channel(id=EVENTS_CH, topic=EVENTS_TOPIC, message_encoding="json", schema_id=3,
                     metadata={}),
         ]
+        if self.can_frames:
+            self._schemas.append(Schema(id=4, name=CAN_SCHEMA_NAME, encoding="ros2msg",
+                                        data=CAN_SCHEMA_TEXT.encode()))
+            self._channels.append(Channel(id=CAN_CH, topic=CAN_TOPIC, message_encoding="cdr",
+                                          schema_id=4, metadata={}))
         for r in (*self._schemas, *self._channels):
             r.write(b)
         self._write(MAGIC + b.end())
@@ -223,6 +237,7 @@ class Recorder:
         self._closed = True
         self._flush_loop()
         self._flush_timing()
+        self._flush_can()
         self._submit(None)
         if self._thread is not None:
             self._thread.join()
@@ -259,6 +274,16 @@ class Recorder:
         if len(buf) >= self.chunk_steps:
             self._flush_timing()
 
+    def can_frame(self, t_ns: int, can_id: int, flags: int, data: bytes) -> None:
+        """One ``/can`` message (a :data:`drivers.tap.FrameSink`); needs ``can_frames``."""
+        buf = self._can
+        seq = self._can_seq
+        self._can_seq = seq + 1
+        buf.append(_CAN_REC.pack(5, _CAN_LEN, CAN_CH, seq & 0xFFFFFFFF, t_ns, t_ns, _CDR, t_ns,
+                                 can_id, flags, len(data), data))
+        if len(buf) >= self.chunk_steps:
+            self._flush_can()
+
     # ------------------------------------------------------------ rare records
     def event(self, level: int, message: str, k: int | None = None,
               name: str = "hil.loop.executive") -> None:
@@ -289,6 +314,11 @@ class Recorder:
         if self._timing:
             batch, self._timing = self._timing, []
             self._submit(("chunk", TIMING_CH, batch, _TIMING_REC.size))
+
+    def _flush_can(self) -> None:
+        if self._can:
+            batch, self._can = self._can, []
+            self._submit(("chunk", CAN_CH, batch, _CAN_REC.size))
 
     def _submit(self, item: tuple[Any, ...] | None) -> None:
         if item is not None and item[0] == "chunk":

@@ -30,6 +30,8 @@ A bench file is YAML::
       chunk_steps: 100            # log chunk size in real time (messages per channel)
       writer_thread: false        # real time: chunks written by a writer thread, not inline
     dpf_interp_order: 1           # fractional delay: Lagrange order (1 = linear)
+    record:
+      can_frames: false           # every CAN frame of the run on the log's /can channel
 
 Every section is validated when the file is loaded, by the models of
 :mod:`hil.loop.benchmodel` (the same ones ``hil schema bench`` publishes). The
@@ -86,6 +88,13 @@ class Realtime:
 
 
 @dataclass(frozen=True)
+class Record:
+    """What the run log holds besides the loop (``record:``)."""
+
+    can_frames: bool = False      #: every CAN frame on ``/can`` (hil.log.canframes)
+
+
+@dataclass(frozen=True)
 class Bench:
     """A validated bench file."""
 
@@ -99,6 +108,7 @@ class Bench:
     dpf_interp_order: int = 1
     source: str = "<bench>"
     raw: dict[str, Any] = field(default_factory=dict)
+    record: Record = field(default_factory=Record)
 
     @property
     def rate_hz(self) -> float:
@@ -142,6 +152,7 @@ def bench_from_mapping(data: Any, source: str, base_dir: str | Path | None = Non
     lim = m.limits if m.limits is not None else benchmodel.Limits()
     limits = Limits(**lim.model_dump())
     realtime = Realtime(**m.realtime.model_dump())
+    record = Record(**m.record.model_dump())
     return Bench(
         name=m.name if m.name is not None else Path(source).stem,
         ts_s=m.ts_s,
@@ -153,6 +164,7 @@ def bench_from_mapping(data: Any, source: str, base_dir: str | Path | None = Non
         dpf_interp_order=m.dpf_interp_order,
         source=source,
         raw=dict(data),
+        record=record,
     )
 
 

@@ -444,6 +444,13 @@ class Emulator(Strict):
     faults: Faults = Field(default_factory=Faults)
 
 
+class Record(Strict):
+    """What the run log holds besides the loop."""
+
+    can_frames: bool = Field(False, description="every CAN frame of the run on the log's /can "
+                             "channel (hil export --can turns it into .asc/.blf/.log)")
+
+
 # ---------------------------------------------------------------- the file
 class BenchFile(Strict):
     """A bench file: loop rate, pacing, the box, the emulator (if any) and the limits."""
@@ -460,6 +467,7 @@ class BenchFile(Strict):
     realtime: Realtime = Field(default_factory=Realtime)
     dpf_interp_order: int = Field(1, ge=1, le=7, description="an integer in 1..7 (Lagrange "
                                   "order of the fractional delay)")
+    record: Record = Field(default_factory=Record)
 
     @model_validator(mode="after")
     def _limits_for_real_boxes(self) -> BenchFile:

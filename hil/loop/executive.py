@@ -45,6 +45,7 @@ from drivers.errors import BoxError, LinkError
 from drivers.linkbudget import budget
 from hil import __version__, yamlio
 from hil.design.designfile import Design
+from hil.errors import BenchError
 from hil.log.recorder import ERROR, INFO, WARNING, Recorder
 from hil.log.schema import LoopFlags
 from hil.loop import pacing
@@ -196,6 +197,9 @@ def run(
         "link": link_text,
     }
     the_box = box if box is not None else open_box(bench)
+    if bench.record.can_frames and not hasattr(the_box, "frame_sink"):
+        raise BenchError(f"{bench.source}: key 'record.can_frames': expected a CAN box, got "
+                         f"{type(the_box).__name__}")
     rt = bench.realtime
     if bench.pacing == "realtime":
         # in real time the chunks are small and written inline, in the step's slack: a
@@ -203,11 +207,14 @@ def run(
         prio = rt.priority
         rec_ctx = Recorder(path, start_unix_ns, ts_ns, chunk_steps=rt.chunk_steps,
                            threaded=rt.writer_thread,
-                           writer_priority=max(prio - 1, 1) if prio else 0)
+                           writer_priority=max(prio - 1, 1) if prio else 0,
+                           can_frames=bench.record.can_frames)
     else:
-        rec_ctx = Recorder(path, start_unix_ns, ts_ns)
+        rec_ctx = Recorder(path, start_unix_ns, ts_ns, can_frames=bench.record.can_frames)
     with pacing.Signals() as sigs, rec_ctx as rec:
         rec.metadata("hil.run", meta)
+        if bench.record.can_frames:   # bench key record.can_frames: the box's frames on /can
+            the_box.frame_sink = rec.can_frame  # type: ignore[union-attr]
         rec.attachment("design.yaml", "application/yaml",
                        _file_text(design.source, design.to_dict()))
         rec.attachment("bench.yaml", "application/yaml", _file_text(bench.source, bench.raw))

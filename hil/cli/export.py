@@ -1,0 +1,87 @@
+"""``hil export --can FILE.mcap --out FILE.{asc,blf,log}``: a run's CAN frames for CAN tools.
+
+Reads the log's ``/can`` channel (bench key ``record.can_frames: true``,
+:mod:`hil.log.canframes`) and writes every frame with python-can's own writer
+for the file's suffix (``can.Logger``): Vector ASC (``.asc``), Vector BLF
+(``.blf``), can-utils candump (``.log``); also ``.csv`` and ``.trc``. The frames
+the host sent are marked as transmitted (``Tx``), those it received as ``Rx``; they
+are written in time order.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+#: output suffixes python-can writes (can.Logger picks the writer by suffix)
+FORMATS = {".asc": "Vector ASC", ".blf": "Vector BLF", ".log": "can-utils candump log",
+           ".csv": "python-can CSV", ".trc": "PEAK TRC"}
+
+
+def export_can(log: Path, out: Path, channel: str = "hil") -> int:
+    """Write the ``/can`` frames of ``log`` to ``out``; returns how many."""
+    import can
+    import numpy as np
+
+    from drivers.tap import FrameFlags
+    from hil.errors import ConfigError, LogError
+    from hil.log.canframes import read_can_frames
+
+    suffix = out.suffix.lower()
+    if suffix not in FORMATS:
+        raise ConfigError(f"--out {out}: expected a file ending in "
+                          f"{', '.join(FORMATS)} (python-can's writers), got {suffix or 'none'!r}")
+    if out.exists():
+        raise ConfigError(f"--out {out}: file exists; refusing to overwrite it")
+    rows = read_can_frames(log)
+    # in time order, as CAN tools expect (the log holds them in the order the host handled
+    # them: a received frame carries its earlier time on the bus)
+    rows = rows[np.argsort(rows["t_ns"], kind="stable")]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        writer = can.Logger(str(out))
+    except (OSError, ValueError) as exc:
+        raise LogError(f"--out {out}: cannot write ({exc})") from None
+    with writer:
+        for r in rows:
+            f = int(r["flags"])
+            n = int(r["dlc"])
+            writer(can.Message(
+                timestamp=int(r["t_ns"]) * 1e-9, arbitration_id=int(r["id"]),
+                is_extended_id=bool(f & FrameFlags.EXTENDED), is_rx=bool(f & FrameFlags.RX),
+                is_fd=bool(f & FrameFlags.FD), bitrate_switch=bool(f & FrameFlags.BRS),
+                error_state_indicator=bool(f & FrameFlags.ESI),
+                is_error_frame=bool(f & FrameFlags.ERROR),
+                is_remote_frame=bool(f & FrameFlags.REMOTE),
+                dlc=n, data=bytes(r["data"][:n]), channel=channel, check=False))
+    return int(rows.shape[0])
+
+
+def _run(args: argparse.Namespace) -> int:
+    from hil.cli.output import print_json
+
+    n = export_can(args.can, args.out)
+    fmt = FORMATS[args.out.suffix.lower()]
+    if args.json:
+        print_json({"frames": n, "out": str(args.out), "format": fmt, "log": str(args.can)})
+    else:
+        print(f"hil export: {n} CAN frames of {args.can} -> {args.out} ({fmt})")
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``hil export``."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "export", help="a run's CAN frames (/can) as .asc, .blf or .log for CAN tools",
+        description="Write the CAN frames a run recorded (bench key record.can_frames: true) "
+                    "with python-can's writer for the output's suffix: .asc (Vector ASC), .blf "
+                    "(Vector BLF), .log (candump), .csv, .trc. Exit code 2 when the log has "
+                    "no /can channel or the suffix is unknown.")
+    p.add_argument("--can", required=True, type=Path, metavar="FILE.mcap",
+                   help="run log recorded with record.can_frames: true")
+    p.add_argument("--out", required=True, type=Path, metavar="FILE",
+                   help="output file; its suffix picks the format (.asc, .blf, .log, .csv, .trc)")
+    p.add_argument("--json", action="store_true",
+                   help='print {"frames", "out", "format", "log"}')
+    p.set_defaults(func=_run)
