@@ -48,7 +48,8 @@ def test_dpf_json_and_design_file(tmp_path: Path, form: list[str],
                         "--json"], capsys)
     assert rc == 0, err
     res = json.loads(out)
-    assert set(res) == {"tau_s", "g", "root", "residual", "rightmost_confirmed", "seconds"}
+    assert set(res) == {"schema_version", "tau_s", "g", "root", "residual",
+                        "rightmost_confirmed", "seconds"}
     assert res["tau_s"] == pytest.approx(2.1734e-4, rel=2e-4)
     assert res["g"] == pytest.approx(0.32912, rel=2e-5)
     assert res["residual"] < 1e-3 and res["rightmost_confirmed"] is True
@@ -81,7 +82,6 @@ def test_dpf_unreachable_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
 
 def test_bad_target_text(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["design", "dpf", "--plant", PLANT, "--target", "-3000", "--out", "x.yaml"])
-    assert exc.value.code == 2
+    # a usage error is exit 2 with one line (and, with --json, the error object)
+    assert main(["design", "dpf", "--plant", PLANT, "--target", "-3000", "--out", "x.yaml"]) == 2
     assert "expected RE,IM" in capsys.readouterr().err

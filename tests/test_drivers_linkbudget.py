@@ -166,10 +166,11 @@ def test_hil_link_json_and_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixt
                            "--json")
     assert rc == 0, err
     out = json.loads(stdout)
-    assert set(out) == {"cycle_bits", "cycle_s", "bus_load", "max_rate_hz", "fits"}
+    assert set(out) == {"schema_version", "cycle_bits", "cycle_s", "bus_load", "max_rate_hz",
+                        "fits"}
     assert out["cycle_bits"] == 275 and out["fits"] is True
     fast = bench_file(tmp_path, base="emulated-can1m.yaml", ts_s=5.0e-5)
     rc, stdout, _ = _hil(capsys, "link", "--bench", str(fast))
-    assert rc == 1
+    assert rc == 3                      # as the README says: Ts does not fit the link
     assert "does NOT fit" in stdout and "fastest loop 3270 Hz" in stdout
     assert "bus load 550.1 %" in stdout

@@ -29,7 +29,7 @@ def test_json_summary_and_default_log_name(tmp_path: Path) -> None:
         assert key in d
     assert d["stop_reason"] == "completed" and d["exit_code"] == 0
     p = tmp_path / d["path"]
-    assert p.parent.name == "logs" and p.name.endswith("-step-pi+dpf.mcap") and p.exists()
+    assert p.parent.name == "logs" and p.name.endswith("-step-1um-pi+dpf-paper.mcap") and p.exists()
     assert len(d["run_id"].split("-")[0]) == 15             # yyyymmddTHHMMSS
     again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, check=False)
     assert json.loads(again.stdout)["path"] != d["path"]    # never overwrites

@@ -27,7 +27,9 @@ def paper_copy(tmp_path: Path) -> Path:
 
 
 def _json(capsys: pytest.CaptureFixture[str]) -> dict:
-    return json.loads(capsys.readouterr().out)
+    out = json.loads(capsys.readouterr().out)
+    assert out.pop("schema_version") == 1      # every JSON object of the CLI carries it
+    return out
 
 
 def test_check_json_keys_and_design_facts(capsys: pytest.CaptureFixture[str]) -> None:

@@ -89,7 +89,7 @@ def test_compare_gives_reductions(logs: dict[str, Path],
     rows = json.loads(capsys.readouterr().out)["rows"]
     by_f = {r["freq_hz"]: r for r in rows}
     assert set(by_f) == {10.0, 100.0}
-    fig = by_f[100.0]["figures"]["e_m %"]
+    fig = by_f[100.0]["figures"]["e_m_pct"]
     assert fig["a"] == pytest.approx(4.0) and fig["b"] == pytest.approx(1.0)
     assert fig["change_pct"] == pytest.approx(75.0)
     assert main(["compare", str(logs["a"] / "t100-pi.mcap"), str(logs["b"] / "t100-dpf.mcap")]) == 0
@@ -100,14 +100,14 @@ def test_compare_gives_reductions(logs: dict[str, Path],
                  str(logs["a"].parent / "*" / "t100-*.mcap"), "--json"]) == 0
     rows2 = json.loads(capsys.readouterr().out)["rows"]
     assert sorted(r["controllers_a"][0] for r in rows2) == ["pi", "pi+dpf"]
-    assert all(r["figures"]["e_m %"]["change_pct"] == 0.0 for r in rows2)
+    assert all(r["figures"]["e_m_pct"]["change_pct"] == 0.0 for r in rows2)
     # one directory against itself, one controller from each side
     both = logs["a"].parent / "*" / "*.mcap"
     assert main(["compare", str(both), str(both), "--a-controller", "pi", "--b-controller",
                  "pi+dpf", "--json"]) == 0
     rows3 = {r["freq_hz"]: r for r in json.loads(capsys.readouterr().out)["rows"]
              if r["experiment"] == "triangle"}
-    assert rows3[100.0]["figures"]["e_m %"]["change_pct"] == pytest.approx(75.0)
+    assert rows3[100.0]["figures"]["e_m_pct"]["change_pct"] == pytest.approx(75.0)
 
 
 def test_metrics_cli(logs: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:

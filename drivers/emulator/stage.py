@@ -28,7 +28,9 @@ from drivers.emulator.config import EmulatorConfig, PlantModel
 from drivers.emulator.hysteresis import BoucWen, BoucWenParams, PrandtlIshlinskii
 from drivers.errors import DriverConfigError
 
-_NOISE_BLOCK = 1 << 14
+#: normals drawn at a time: 256 take ~6 us (16384 took ~0.35-0.7 ms, a stall of 7-14 steps
+#: at 20 kHz in real time); numpy's Generator gives the same stream whatever the block size
+_NOISE_BLOCK = 1 << 8
 
 
 class StageStatus(IntFlag):

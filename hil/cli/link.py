@@ -50,7 +50,7 @@ def _run(args: argparse.Namespace) -> int:
             via = f"{kind} at {rate}" + (
                 f" ({cfg.can.interface} bus standing for it)" if cfg.can.simulated else "")
         print(_text(args.bench, cfg.cycle, via, b))
-    return 0 if b.fits else 1
+    return 0 if b.fits else 3
 
 
 def register(sub: Any) -> None:
@@ -60,7 +60,7 @@ def register(sub: Any) -> None:
         help="CAN link budget of a bench: frame times, bus load, fastest loop rate",
         description="Worst-case frame times (bit stuffing; nominal and data phase) of one loop "
         "cycle, the bus load at the bench's Ts, the fastest loop rate and whether Ts fits. "
-        "Exit code 0 when it fits, 1 when it does not.",
+        "Exit code 0 when it fits, 3 when it does not (as hil run refuses it).",
     )
     p.add_argument("--bench", required=True, metavar="FILE", help="bench file")
     p.add_argument("--json", action="store_true",

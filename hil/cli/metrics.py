@@ -29,7 +29,7 @@ def summary_lines(m: dict[str, Any]) -> list[str]:
     if "hysteresis" in m:
         h = m["hysteresis"]
         lines.append(f"  hysteresis: h/H {h['width_pct']:.4f} % "
-                     f"(h {h['h_um']:.4f} um, H {h['H_um']:.4f} um)")
+                     f"(h {h['h_um']:.4f} um, H {h['range_um']:.4f} um)")
     if "frequency_response" in m:
         f = m["frequency_response"]
         lines.append(f"  bandwidth (-3 dB): {_fmt(f['bandwidth_hz'], ' Hz')}, "

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from hil.cli.output import print_json
-from hil.review.compare import compare_paths, render
+from hil.review.compare import FIGURE_KEYS, compare_paths, render
 from hil.review.report import report_paths
 
 
@@ -20,7 +20,9 @@ def _report(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     rows = compare_paths(args.a, args.b, args.a_controller, args.b_controller)
     if args.json:
-        print_json({"a": args.a, "b": args.b, "rows": rows}, indent=2)
+        keyed = [{**r, "figures": {FIGURE_KEYS.get(lab, lab): v
+                                   for lab, v in r["figures"].items()}} for r in rows]
+        print_json({"a": args.a, "b": args.b, "rows": keyed}, indent=2)
     else:
         print(render(rows, args.a, args.b))
     return 0

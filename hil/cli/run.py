@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
-from hil.cli.output import print_json
+from hil.cli.output import Progress, print_json
 from hil.design.designfile import load_design
 from hil.errors import ConfigError
 from hil.loop import experiments
@@ -23,8 +22,46 @@ from hil.loop.controllers import CONTROLLERS
 from hil.loop.executive import run
 
 #: CLI option -> experiment parameter
-_PARAMS = ("freq_hz", "pp_um", "step_um", "duration_s", "offset_um", "amp_um", "rms_um",
-           "cycles", "settle_cycles", "f0_hz", "f1_hz", "ramp_s", "settle_s")
+_PARAMS = ("freq_hz", "pp_um", "step_um", "pre_s", "duration_s", "offset_um", "amp_um",
+           "rms_um", "cycles", "settle_cycles", "f0_hz", "f1_hz", "ramp_s", "settle_s")
+
+#: what each option is, with its unit (the defaults are each experiment's: see the list)
+_HELP = {
+    "freq_hz": "frequency of a triangle or sine, Hz",
+    "pp_um": "peak-to-peak amplitude of a triangle, um",
+    "step_um": "step height, um",
+    "pre_s": "time in the measured window before the step, s",
+    "duration_s": "measured window, s (a triangle: rounded to whole cycles)",
+    "offset_um": "position the run ramps to and works about, um",
+    "amp_um": "amplitude of a sine or chirp, um",
+    "rms_um": "rms of the bandwidth experiment's noise, um",
+    "cycles": "triangle periods measured",
+    "settle_cycles": "triangle periods run before the measured ones",
+    "f0_hz": "chirp start frequency, Hz",
+    "f1_hz": "chirp end frequency, Hz",
+    "ramp_s": "raised-cosine ramp from the safe output to the offset, s",
+    "settle_s": "settling time at the offset before the experiment, s",
+}
+
+
+def _experiment_list() -> str:
+    """Each experiment with its options and defaults, for ``hil run --help``."""
+    common = experiments._COMMON
+    lines = ["  experiments and their options (the values are the defaults); every experiment",
+             f"  also takes --offset-um {common['offset_um']:g} --ramp-s {common['ramp_s']:g} "
+             f"--settle-s {common['settle_s']:g}:", ""]
+    for name, (kind, defaults) in experiments.EXPERIMENTS.items():
+        opts = []
+        for k, v in defaults.items():
+            if k in ("offset_um", "seed"):
+                continue
+            flag = "--band-hz" if k == "band_hz" else "--" + k.replace("_", "-")
+            val = ",".join(f"{x:g}" for x in v) if isinstance(v, list) else f"{v:g}"
+            opts.append(f"{flag} {val}")
+        if "offset_um" in defaults:
+            opts.append(f"--offset-um {defaults['offset_um']:g}")
+        lines.append(f"  {name:<11} ({kind}) " + " ".join(opts))
+    return "\n".join(lines)
 
 
 def register(sub: Any) -> None:
@@ -32,22 +69,32 @@ def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
         "run", help="run one experiment on a bench and record it to MCAP",
         description="Run an experiment at the bench's fixed step; every run is recorded "
-                    "to logs/<run_id>.mcap. Exit code 0 when it completes; see docs/executive.md "
-                    "for the stop codes.")
-    p.add_argument("--bench", required=True, type=Path, help="bench file (YAML)")
-    p.add_argument("--design", required=True, type=Path, help="design file (YAML)")
-    p.add_argument("--experiment", required=True, choices=tuple(experiments.EXPERIMENTS))
-    p.add_argument("--controller", default="pi+dpf", choices=CONTROLLERS)
+                    "to logs/<run_id>.mcap. Exit code 0 when it completes, 2 bad input, 3 link "
+                    "or box unreachable or Ts does not fit the link, 20-26 a safety stop, "
+                    "130/143 SIGINT/SIGTERM (docs/executive.md).",
+        epilog=_experiment_list())
+    p.add_argument("--bench", required=True, type=Path, metavar="FILE", help="bench file (YAML)")
+    p.add_argument("--design", required=True, type=Path, metavar="FILE",
+                   help="design file (YAML)")
+    p.add_argument("--experiment", required=True, choices=tuple(experiments.EXPERIMENTS),
+                   help="what to run (the list below)")
+    p.add_argument("--controller", default="pi+dpf", choices=CONTROLLERS,
+                   help="pi+dpf: the design's PI and DPF; pi: its PI alone; open-loop: r / G(0)")
     for name in _PARAMS:
         typ: type = int if name in ("cycles", "settle_cycles") else float
         p.add_argument("--" + name.replace("_", "-"), dest=name, type=typ, default=None,
-                       metavar=name.rsplit("_", 1)[-1].upper() if "_" in name else "N")
+                       metavar=name.rsplit("_", 1)[-1].upper() if "_" in name else "N",
+                       help=_HELP[name] + " [default: the experiment's, below]")
     p.add_argument("--band-hz", default=None, metavar="LO,HI",
-                   help="noise band of the bandwidth experiment, Hz")
+                   help="noise band of the bandwidth experiment, Hz [default: 1,5000]")
     p.add_argument("--seed", type=int, default=None,
-                   help="seed of the reference noise and of the emulator")
-    p.add_argument("--out", type=Path, default=None, help="log file (default logs/<run_id>.mcap)")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+                   help="seed of the reference noise and of the emulator [default: the "
+                        "bench's emulator.seed; the bandwidth noise 1]")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="log file [default: logs/<run_id>.mcap]")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--progress", action="store_true",
+                   help="report progress on stderr even when it is not a terminal")
     p.add_argument("--force", action="store_true",
                    help="run even when the link budget says Ts does not fit")
     p.set_defaults(func=main)
@@ -67,30 +114,18 @@ def _params(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-class _Progress:
-    def __init__(self, total_s: float) -> None:
-        self.total_s = total_s
-        self.t0 = time.monotonic()
-        self.last = 0.0
-
-    def __call__(self, frac: float) -> None:
-        now = time.monotonic()
-        if frac < 1.0 and now - self.last < 1.0:
-            return
-        self.last = now
-        print(f"\rhil run: {100 * frac:5.1f} % of {self.total_s:.2f} s "
-              f"({now - self.t0:.1f} s wall)", end="" if frac < 1.0 else "\n",
-              file=sys.stderr, flush=True)
-
-
 def main(args: argparse.Namespace) -> int:
     """Run and print the summary; returns the run's exit code."""
     bench = load_bench(args.bench)
     design = load_design(args.design)
     exp = experiments.make(args.experiment, _params(args))
-    prog = _Progress(exp.total_s) if exp.total_s >= 2.0 and not args.json else None
+    prog = Progress("hil run", exp.total_s, force=args.progress) \
+        if exp.total_s >= 2.0 or args.progress else None
     res = run(bench, design, exp, args.controller, out=args.out, seed=args.seed,
               progress=prog, force=args.force)
+    if prog is not None:
+        done = (res.steps - res.ramp_steps) * bench.ts_s / exp.total_s
+        prog.finish(done, "" if res.exit_code == 0 else f"stopped: {res.stop_reason}")
     if args.json:
         print_json(res.as_json())
     else:

@@ -115,9 +115,36 @@ def check_link(bench: Bench, force: bool = False) -> str:
     return text
 
 
-def run_id_for(experiment: str, controller: str, logs: Path, now: _dt.datetime) -> str:
-    """``<UTC yyyymmddTHHMMSS>-<experiment>-<controller>`` (+ ``-N`` if taken)."""
-    base = f"{now.strftime('%Y%m%dT%H%M%S')}-{experiment}-{controller}"
+def main_param(experiment: Experiment) -> str:
+    """The experiment's main parameter for a log name: ``100hz``, ``1.5um``, ``1-5000hz``."""
+    p = experiment.params
+    kind = experiment.kind
+    if kind in ("triangle", "sine"):
+        return f"{p['freq_hz']:g}hz"
+    if kind == "step":
+        return f"{p['step_um']:g}um"
+    if kind == "noise":
+        lo, hi = p["band_hz"]
+        return f"{lo:g}-{hi:g}hz"
+    if kind == "chirp":
+        return f"{p['f0_hz']:g}-{p['f1_hz']:g}hz"
+    return f"{p['duration_s']:g}s"
+
+
+def plant_tag(bench: Bench) -> str:
+    """The stage a run drives, for a log name: the emulator's plant file (``stage-loaded.yaml``
+    -> ``loaded``), else the bench's name (a real box)."""
+    plant = (bench.emulator or {}).get("plant")
+    name = Path(plant).stem if isinstance(plant, str) and plant else bench.name
+    return name.removeprefix("stage-") or "stage"
+
+
+def run_id_for(experiment: str, controller: str, logs: Path, now: _dt.datetime,
+               param: str = "", plant: str = "") -> str:
+    """``<UTC yyyymmddTHHMMSS>-<experiment>[-<param>]-<controller>[-<plant>]`` (+ ``-N`` if
+    taken), e.g. ``20261215T101500-triangle-100hz-pi+dpf-loaded``."""
+    parts = [now.strftime("%Y%m%dT%H%M%S"), experiment, param, controller, plant]
+    base = "-".join(s for s in parts if s)
     rid, n = base, 1
     while (logs / f"{rid}.mcap").exists():
         n += 1
@@ -179,7 +206,8 @@ def run(
     now = _dt.datetime.now(_dt.UTC)
     logs_dir = Path(logs_dir)
     if out is None:
-        rid = run_id_for(experiment.name, controller, logs_dir, now)
+        rid = run_id_for(experiment.name, controller, logs_dir, now, main_param(experiment),
+                         plant_tag(bench))
         path = logs_dir / f"{rid}.mcap"
     else:
         path = Path(out)

@@ -32,6 +32,8 @@ _FIGURES: tuple[tuple[str, str, str, bool], ...] = (
     ("step", "overshoot_pct", "overshoot %", True),
 )
 
+#: a figure's label (tables) -> its snake_case key (JSON: ``hil compare --json``)
+FIGURE_KEYS: dict[str, str] = {lab: key for _, key, lab, _ in _FIGURES}
 
 Key = tuple[str, str, float, bool, str]
 

@@ -91,7 +91,7 @@ class Hysteresis:
 
     def summary(self) -> dict[str, float]:
         """JSON-able figures."""
-        return {"h_um": self.h, "H_um": self.H, "width_pct": self.width_pct}
+        return {"h_um": self.h, "range_um": self.H, "width_pct": self.width_pct}  # H as range_um
 
 
 # --------------------------------------------------------------------------- tracking

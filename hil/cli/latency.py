@@ -1,0 +1,88 @@
+"""``hil latency --ts-us T --seconds S [--priority P] [--json]``: can this machine hold Ts?
+
+A bare paced loop and the executive on the in-process emulator with the recorder,
+alternating in one run (:mod:`hil.loop.latency`); prints overruns and lateness of
+both, their ratio, the verdict and the settings that help.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+_BENCH = Path("benches/emulated.yaml")
+_DESIGN = Path("designs/paper-pi-dpf.yaml")
+
+
+def _row(name: str, d: dict[str, Any]) -> str:
+    return (f"  {name:<10} {d['overrun_pct']:7.3f} % overruns ({d['overruns']} of {d['steps']}),"
+            f" lateness p50 {d['p50_us']:.1f} us, p99 {d['p99_us']:.1f} us, p99.9 "
+            f"{d['p999_us']:.1f} us, max {d['max_us']:.0f} us")
+
+
+def text(r: dict[str, Any]) -> str:
+    """The readable report of :func:`hil.loop.latency.measure`'s result."""
+    ratio = r["overrun_ratio"]
+    lines = [f"hil latency: Ts = {r['ts_us']:g} us ({r['rate_hz']:g} Hz), {r['seconds']:g} s each, "
+             f"{r['rounds']} alternating rounds, SCHED_FIFO priority {r['priority']}; "
+             f"load average {', '.join(f'{x:.2f}' for x in r['load_average'])}",
+             _row("bare loop", r["bare"]), _row("executive", r["executive"]),
+             "  ratio      " + (f"{ratio:.2f}x the bare loop's overruns" if ratio is not None
+                                else "bare loop had no overrun")
+             + f" (target <= {r['target_ratio']:g}x: {'met' if r['meets_target'] else 'NOT met'})",
+             f"  verdict    this machine {'CAN' if r['holds_ts'] else 'can NOT'} hold Ts = "
+             f"{r['ts_us']:g} us for a real stage (executive overruns <= "
+             f"{r['max_overrun_pct']:g} % and p99.9 lateness < Ts)",
+             "  settings that help (in force?):"]
+    for s in r["settings"]:
+        mark = {True: "yes", False: "no", None: "?"}[s["in_force"]]
+        lines.append(f"    [{mark:>3}] {s['name']}: {s['value']} -- {s['helps']}")
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from hil.cli.output import print_json
+    from hil.design.designfile import load_design
+    from hil.loop.bench import load_bench
+    from hil.loop.latency import measure
+
+    r = measure(load_bench(args.bench), load_design(args.design), args.ts_us * 1e-6,
+                args.seconds, args.priority, rounds=args.rounds, keep=args.keep,
+                max_overrun_pct=args.max_overrun_pct)
+    if args.json:
+        print_json(r)
+    else:
+        print(text(r))
+    return 0
+
+
+def register(sub: Any) -> None:
+    """Add ``hil latency``."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "latency", help="can this machine hold Ts? bare paced loop vs the executive, side by side",
+        description="Measure this machine's pacing floor at Ts, as LinuxCNC's latency test or "
+                    "cyclictest do: a bare paced loop (the executive's sleep-then-spin, no "
+                    "work) and the executive on the bench's in-process emulator with the "
+                    "recorder, alternating in one run. Prints overrun %% and lateness "
+                    "p50/p99/p99.9/max of both, the ratio, whether Ts can be held for a real "
+                    "stage, and which helpful settings are in force. Exit code 0 when measured.")
+    p.add_argument("--ts-us", required=True, type=float, metavar="T",
+                   help="step Ts, us (50 = 20 kHz)")
+    p.add_argument("--seconds", required=True, type=float, metavar="S",
+                   help="measured time of each of the two loops, s (split into --rounds)")
+    p.add_argument("--priority", type=int, default=0, metavar="P",
+                   help="SCHED_FIFO priority of the loop thread, 1..99 (0: normal scheduling)")
+    p.add_argument("--rounds", type=int, default=4, metavar="N",
+                   help="alternating rounds (bare, executive) the seconds are split into")
+    p.add_argument("--bench", type=Path, default=_BENCH, metavar="FILE",
+                   help="bench with an in-process emulator (its pacing, Ts and priority are "
+                        "replaced)")
+    p.add_argument("--design", type=Path, default=_DESIGN, metavar="FILE",
+                   help="design file the executive runs (PI+DPF)")
+    p.add_argument("--max-overrun-pct", type=float, default=0.1, metavar="PCT",
+                   help="verdict: executive overruns allowed, %% of steps")
+    p.add_argument("--keep", type=Path, default=None, metavar="DIR",
+                   help="keep the executive's run logs in DIR (default: a temporary folder)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=_run)
