@@ -138,6 +138,17 @@ def _stderr(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _link_latest(logs: Path) -> None:
+    """``<logs root>/suite-latest`` -> this suite's folder (what the README's examples use)."""
+    latest = logs.parent / "suite-latest"
+    try:
+        if latest.is_symlink() or latest.exists():
+            latest.unlink()
+        latest.symlink_to(logs.name, target_is_directory=True)
+    except OSError:          # a file system without symlinks: the examples name the folder
+        pass
+
+
 def run_suite(bench_path: Path, loaded_bench_path: Path, design_dir: Path, out: Path,
               logs_root: Path = Path("logs"), quick: bool = False,
               progress: Callable[[str], None] = _stderr) -> SuiteResult:
@@ -149,6 +160,7 @@ def run_suite(bench_path: Path, loaded_bench_path: Path, design_dir: Path, out: 
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
     logs = logs_root / f"suite-{stamp}{'-quick' if quick else ''}"
     logs.mkdir(parents=True, exist_ok=True)
+    _link_latest(logs)
     from hil.loop import executive
 
     res = SuiteResult()

@@ -74,7 +74,9 @@ def bench_warnings(pred: dict[str, Any], gm_db: float, pm_deg: float,
         v = d.get(key)
         if v is not None and worse(float(v), float(limit)):
             rel = "<" if worse is float.__lt__ else ">"
-            out.append(f"discrete {key} = {float(v):.2f} {unit} {rel} {limit:g} {unit} asked")
+            flag = "--" + key.replace("_", "-")     # the limit's option (a default unless given)
+            out.append(f"discrete {key} = {float(v):.2f} {unit} {rel} {limit:g} {unit} "
+                       f"({flag} {limit:g})")
     return out
 
 
@@ -103,12 +105,15 @@ def cmd_pi(args: argparse.Namespace) -> int:
                               args.peak_db)
     out = {"kp": pi.kp, "ki": pi.ki, "chosen_by": pi.chosen_by, "model": args.model,
            "gm_db": pi.margins.gm_db, "pm_deg": pi.margins.pm_deg,
-           "predictions": design.sections["predictions"], "warnings": warnings}
+           "predictions": design.sections["predictions"], "warnings": warnings,
+           "limits": {"gm_db": args.gm_db, "pm_deg": args.pm_deg, "peak_db": args.peak_db}}
     if args.json:
         print_json(out, indent=2)
     else:
         print(f"{args.design}: kp = {pi.kp:.6g}, ki = {pi.ki:.6g} ({pi.chosen_by}, "
               f"{args.model} region GM >= {args.gm_db} dB, PM >= {args.pm_deg} deg)")
+        print(f"  limits in use: --gm-db {args.gm_db:g} --pm-deg {args.pm_deg:g} --peak-db "
+              f"{args.peak_db:g} (defaults unless given; see hil design pi --help)")
         _print_table(design.sections["predictions"])
         for w in warnings:
             print(f"warning: on {bench_path}, {w}"
@@ -238,49 +243,54 @@ def cmd_joint(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     """Add ``pi``, ``check``, ``sweep`` and ``joint`` to ``hil design``."""
     p = sub.add_parser("pi", help="choose PI gains inside the GM/PM region (Fig. 8)")
-    p.add_argument("--design", required=True, help="design file (read and updated)")
+    p.add_argument("--design", required=True, metavar="FILE",
+                   help="design file (read and updated)")
     p.add_argument("--gm-db", type=float, default=6.0, help="gain margin asked, dB")
     p.add_argument("--pm-deg", type=float, default=60.0, help="phase margin asked, deg")
     p.add_argument("--kp", type=float, help="given proportional gain (with --ki)")
     p.add_argument("--ki", type=float, help="given integral gain, 1/s (with --kp)")
     p.add_argument("--peak-db", type=float, default=1.0,
-                   help="largest closed-loop resonant peak for the auto choice, dB")
+                   help="largest closed-loop resonant peak, dB: the auto choice stays below it "
+                        "and the bench check warns above it")
     p.add_argument("--model", choices=("continuous", "discrete"), default="continuous",
                    help="which loop the region and the auto choice use")
     p.add_argument("--bench", help=f"bench file for the discrete loop ({DEFAULT_BENCH})")
     p.add_argument("--plot", metavar="DIR", help="write Fig. 4, 6, 7, 8 PNGs here")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(func=cmd_pi)
 
     c = sub.add_parser("check", help="predict the closed loop, continuous and as the bench runs")
-    c.add_argument("--design", required=True)
+    c.add_argument("--design", required=True, metavar="FILE", help="design file")
     c.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
     c.add_argument("--plant", help="predict the design's gains on another plant file "
                                    "(e.g. designs/stage-loaded.yaml)")
     c.add_argument("--write", action="store_true", help="record the predictions in the design")
     c.add_argument("--plot", metavar="DIR", help="write closed-loop Bode and step PNGs here")
-    c.add_argument("--json", action="store_true")
+    c.add_argument("--json", action="store_true", help="print the predictions as one JSON object")
     c.set_defaults(func=cmd_check)
 
     s = sub.add_parser("sweep", help="bandwidth against resonance, down to instability")
-    s.add_argument("--design", required=True)
+    s.add_argument("--design", required=True, metavar="FILE", help="design file")
     s.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
-    s.add_argument("--hi", type=float, default=1.0, help="largest resonance scale")
-    s.add_argument("--lo", type=float, default=0.5, help="smallest resonance scale")
+    s.add_argument("--hi", type=float, default=1.0,
+                   help="largest resonance scale (x the nominal frequency)")
+    s.add_argument("--lo", type=float, default=0.5,
+                   help="smallest resonance scale (x the nominal frequency)")
     s.add_argument("--step", type=float, default=0.025, help="scale step")
-    s.add_argument("--plot", metavar="DIR")
-    s.add_argument("--json", action="store_true")
+    s.add_argument("--plot", metavar="DIR", help="write the sweep's PNG here")
+    s.add_argument("--json", action="store_true", help="print the sweep as one JSON object")
     s.set_defaults(func=cmd_sweep)
 
     j = sub.add_parser("joint", help="tune g, tau, kp, ki together for the sampled loop")
     j.add_argument("--design", required=True, help="design file giving the nominal plant")
     j.add_argument("--loaded", help=f"second plant to hold on ({DEFAULT_LOADED})")
     j.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
-    j.add_argument("--gm-db", type=float, default=6.0)
-    j.add_argument("--pm-deg", type=float, default=60.0)
-    j.add_argument("--peak-db", type=float, default=1.0)
-    j.add_argument("--out", help="write the joint design file here")
+    j.add_argument("--gm-db", type=float, default=6.0, help="gain margin asked on both, dB")
+    j.add_argument("--pm-deg", type=float, default=60.0, help="phase margin asked on both, deg")
+    j.add_argument("--peak-db", type=float, default=1.0,
+                   help="largest closed-loop resonant peak on both, dB")
+    j.add_argument("--out", metavar="FILE", help="write the joint design file here")
     j.add_argument("--quick", action="store_true", help="a coarse search (tests)")
-    j.add_argument("--plot", metavar="DIR")
-    j.add_argument("--json", action="store_true")
+    j.add_argument("--plot", metavar="DIR", help="write the joint design's PNGs here")
+    j.add_argument("--json", action="store_true", help="print the result as one JSON object")
     j.set_defaults(func=cmd_joint)
