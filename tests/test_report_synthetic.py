@@ -74,12 +74,20 @@ def test_report_tables_hold_the_known_figures(logs: dict[str, Path], tmp_path: P
     t2 = {r["freq_hz"]: r for r in s["table_ii"]}
     assert t2[100.0]["pi+dpf"]["width_pct"] > 0 and t2[100.0]["paper"]["pi+dpf"] == 1.4249
     md = (out / "report.md").read_text()
-    assert "| 100 | 4 | 8.536 |" in md
+    # ours 4 % against the paper's 8.536 %: more than 25 % off, marked, with the reason
+    assert "| 100 | **4** | 8.536 |" in md
+    assert "Cells in **bold** differ from the paper's by more than 25%: at 1 and 10 Hz" in md
+    from hil.review.figures import CAPTIONS
+
+    shown = re.findall(r"!\[([^\]]*)\]", md)
+    assert shown and all(f"*{name}*: {CAPTIONS[name]}" in md for name in shown)
     for png in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     page = (out / "report.html").read_text()
     imgs = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)
     assert len(imgs) >= 4
+    assert page.count("<figcaption><b>") == len(imgs) and "Look for" in page
+    assert "<td class='diff'>4</td>" in page
     assert "src=\"http" not in page and "<link" not in page  # self-contained
 
 

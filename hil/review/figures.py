@@ -14,13 +14,40 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
+from hil import paper_values as paper
 from hil.errors import HilError
 from hil.log.reader import Run
 from hil.review import metrics
 
 Png = tuple[str, bytes]
-_COLOURS = {"open-loop": "tab:gray", "pi": "tab:blue", "pi+dpf": "tab:red"}
+_COLOURS = {"open-loop": "tab:green", "pi": "tab:blue", "pi+dpf": "tab:red"}
 CONTROLLER_ORDER = ("open-loop", "pi", "pi+dpf")
+
+#: what each figure shows and what to look for (the report prints it under the figure)
+CAPTIONS: dict[str, str] = {
+    "fig09_bandwidth": "Closed-loop magnitude r -> y estimated (H1) from each white-noise run; "
+                       "dots where each curve crosses -3 dB, dotted verticals at the paper's "
+                       "measured bandwidths (PI 168 Hz, PI+DPF 710 Hz). Look for PI+DPF's "
+                       "flat band reaching several times PI's, and for a peak above 0 dB "
+                       "near the resonance.",
+    "fig10_step": "Response to the 1.5 um step; the legend gives our 10-90 % rise and 2 % "
+                  "settling times, the box the paper's. Look for PI+DPF rising about twice "
+                  "as fast as PI, and for its overshoot.",
+    "fig11_tracking": "100 Hz triangle: reference, position and the reference shifted by the "
+                      "best k* samples (the lag the metric removes). Look for the position "
+                      "following the shifted reference into the corners.",
+    "fig12_errors": "Tracking error after the best shift, in % of peak-to-peak, at each "
+                    "triangle frequency; the panel titles give the paper's e_m. Look for "
+                    "PI+DPF's error staying a fraction of PI's as the frequency rises.",
+    "fig13_hysteresis": "Position against reference (coloured) and against the shifted "
+                        "reference (black dashed) per controller and frequency, with h/H; "
+                        "the paper's h/H at 100 Hz in the title. Look for the open-loop loop's "
+                        "width (the stage's hysteresis) and how much of it each loop removes.",
+    "fig14_robustness": "Nominal (solid) and loaded (dashed) stage, closed loop PI+DPF and open "
+                        "loop; dotted verticals at the paper's PI+DPF bandwidths (710 Hz, "
+                        "552 Hz loaded). Look for the loaded resonance's shift and whether the "
+                        "closed loop keeps its band.",
+}
 
 
 def bench_name(run: Run) -> str:
@@ -42,7 +69,7 @@ def label(run: Run) -> str:
 
 
 def _colour(run: Run) -> str:
-    return _COLOURS.get(run.controller, "tab:green")
+    return _COLOURS.get(run.controller, "tab:purple")
 
 
 def _png(fig: Figure) -> bytes:
@@ -75,6 +102,12 @@ def fig_bandwidth(runs: Sequence[Run], name: str = "fig09_bandwidth",
         if bw is not None:
             ax.plot([bw], [-3.0], "o", color=_colour(run), ms=4)
     ax.axhline(-3.0, color="k", lw=0.7, ls=":")
+    marks = {(r.controller, is_loaded(r)) for r in noise if r.controller != "open-loop"}
+    for ctl, ld in sorted(marks):
+        f_p = paper.BANDWIDTH_HZ.get(ctl + (" loaded" if ld else ""))
+        if f_p is not None:
+            ax.axvline(f_p, color=_COLOURS.get(ctl, "k"), lw=0.8, ls=":" if not ld else "-.",
+                       label=f"paper {ctl.upper()}{' loaded' if ld else ''}: {f_p:g} Hz")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("magnitude (dB)")
     ax.set_ylim(-30, 10)
@@ -121,6 +154,10 @@ def fig_step(runs: Sequence[Run]) -> Png | None:
             ax.plot(t[sel], r[sel] - r[sel][0], color="k", lw=0.8, ls=":", label="reference")
             ref_drawn = True
     ax.set_xlim(-1.0, 10.0)
+    ax.text(0.98, 0.04, "paper: " + "; ".join(
+        f"{c.upper()} rise {v['rise_s'] * 1e3:.2f} ms, settling {v['settling_s'] * 1e3:.2f} ms"
+        for c, v in paper.STEP.items()), transform=ax.transAxes, ha="right", fontsize=7,
+        bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.7"})
     ax.set_xlabel("time from the step (ms)")
     ax.set_ylabel("position change (um)")
     ax.grid(True, alpha=0.3)
@@ -179,7 +216,9 @@ def fig_errors(runs: Sequence[Run]) -> Png | None:
             pp = float(r.max() - r.min())
             ax.plot((t - t[0]) * f, 100 * (y - rs) / pp, color=_colour(run), lw=0.8,
                     label=label(run))
-        ax.set_title(f"{f:g} Hz", fontsize=9)
+        pv = paper.TABLE_I.get(f)
+        ax.set_title(f"{f:g} Hz" + (f" (paper e_m: PI {pv['pi'][0]:.2f} %, PI+DPF "
+                                    f"{pv['pi+dpf'][0]:.2f} %)" if pv else ""), fontsize=8)
         ax.set_ylabel("error (% of p-p)", fontsize=8)
         ax.grid(True, alpha=0.3)
         ax.tick_params(labelsize=7)
@@ -212,11 +251,13 @@ def fig_hysteresis(runs: Sequence[Run]) -> Png | None:
                 h = metrics.hysteresis(run, tw=tw)
                 hl = metrics.hysteresis(run, True, tw)
                 k = tw.tracking.k_star
-                ax.plot(tw.r, tw.y, color=_colour(run), lw=0.7, label="y(r)")
-                ax.plot(tw.r_shift, tw.y, color="k", lw=0.5, alpha=0.6,
+                ax.plot(tw.r, tw.y, color=_colour(run), lw=1.0, label="y(r)")
+                ax.plot(tw.r_shift, tw.y, color="k", lw=0.7, ls="--",
                         label=f"y(r(t - k*Ts)), k* = {k}")
+                pv = paper.TABLE_II.get(f, {}).get(c)
                 ax.set_title(f"{label(run)}, {f:g} Hz: h/H = {h.width_pct:.2f} % "
-                             f"({hl.width_pct:.2f} % lag removed)", fontsize=7)
+                             f"({hl.width_pct:.2f} % lag removed)"
+                             + (f"\npaper {pv:.2f} %" if pv is not None else ""), fontsize=7)
                 ax.legend(fontsize=6, loc="upper left")
             ax.set_xlabel("reference (um)", fontsize=8)
             ax.set_ylabel("position (um)", fontsize=8)

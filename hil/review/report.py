@@ -26,7 +26,7 @@ from hil import paper_values as paper
 from hil.errors import HilError, LogError
 from hil.log.files import expand
 from hil.log.reader import Run, read_run
-from hil.review.figures import CONTROLLER_ORDER, all_figures, is_loaded
+from hil.review.figures import CAPTIONS, CONTROLLER_ORDER, all_figures, is_loaded
 from hil.review.metrics import run_info, run_metrics
 
 CONTROLLERS_I = ("pi", "pi+dpf")
@@ -192,6 +192,44 @@ def _reductions(table_i: list[dict[str, Any]], table_ii: list[dict[str, Any]]
 # --------------------------------------------------------------------------- rendering
 
 
+#: a cell that differs from the paper's by more than this (relative) is marked **like this**
+DIFF_LIMIT = 0.25
+#: why our figures differ from the paper's, by table (from docs/review.md, "What the suite
+#: gave"); printed under a table that has marked cells
+DIFF_REASONS: dict[str, str] = {
+    "Table I": "at 1 and 10 Hz the emulated stage is cleaner than the real one at low speed, "
+               "and PI's e_rms is 2-4 times the paper's from 10 to 100 Hz (docs/review.md)",
+    "Table II": "the closed-loop h/H with x = r is dominated by the loop's lag at 100 Hz; "
+                "with the lag removed PI+DPF still halves PI's width but stays above the "
+                "paper's figures (docs/review.md)",
+    "Closed-loop": "the emulated stage is the identified model, which the design module "
+                   "predicts to the Hz; the real stage's PI loop is slower, and the loaded "
+                   "emulated stage only moves the resonance while the paper's fall to 552 Hz "
+                   "needs a loss of loop gain (docs/review.md, shared/design.md)",
+    "Step": "ours follows the design module's discrete prediction; the real stage rose "
+            "slower (docs/review.md)",
+    "PI+DPF reductions": "follows from Table II's closed-loop widths (docs/review.md)",
+}
+
+
+def _vs(ours: Any, paper: Any, digits: int = 4, scale: float = 1.0) -> str:
+    """Our value, as **value** when it differs from the paper's by more than DIFF_LIMIT."""
+    s = _f(ours, digits, scale)
+    if isinstance(ours, int | float) and isinstance(paper, int | float) and paper != 0 \
+            and abs(ours / paper - 1.0) > DIFF_LIMIT:
+        return f"**{s}**"
+    return s
+
+
+def diff_note(title: str, rows: list[list[str]]) -> str | None:
+    """The line under a table with marked cells: what the marks mean and why."""
+    if not any(c.startswith("**") for r in rows for c in r):
+        return None
+    why = next((DIFF_REASONS[k] for k in sorted(DIFF_REASONS, key=len, reverse=True)
+                if title.startswith(k)), "see docs/review.md")
+    return (f"Cells in **bold** differ from the paper's by more than {DIFF_LIMIT:.0%}: {why}.")
+
+
 def _f(v: Any, digits: int = 4, scale: float = 1.0) -> str:
     if v is None:
         return "-"
@@ -209,8 +247,8 @@ def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]
         for c in CONTROLLERS_I:
             ours = r[c]
             pv = (r["paper"] or {}).get(c)
-            cells += [_f(ours and ours["e_m_pct"]), _f(pv and pv[0]),
-                      _f(ours and ours["e_rms_pct"]), _f(pv and pv[1])]
+            cells += [_vs(ours and ours["e_m_pct"], pv and pv[0]), _f(pv and pv[0]),
+                      _vs(ours and ours["e_rms_pct"], pv and pv[1]), _f(pv and pv[1])]
         rows.append(cells)
     out.append(("Table I: tracking errors after the best shift k* (ours | paper)",
                 ["f (Hz)", "PI e_m %", "paper", "PI e_rms %", "paper",
@@ -221,8 +259,8 @@ def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]
         cells = [_f(r["freq_hz"])]
         for c in CONTROLLER_ORDER:
             ours = r[c] or {}
-            cells += [_f(ours.get("width_pct")), _f(ours.get("width_lag_removed_pct")),
-                      _f(pv.get(c))]
+            cells += [_vs(ours.get("width_pct"), pv.get(c)),
+                      _vs(ours.get("width_lag_removed_pct"), pv.get(c)), _f(pv.get(c))]
         rows.append(cells)
     out.append(("Table II: hysteresis width h/H % (ours with x = r | ours with x = r(t - k*Ts)"
                 " | paper)",
@@ -231,15 +269,16 @@ def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]
     out.append(("Closed-loop -3 dB bandwidth, Hz (white-noise H1)",
                 ["case", "ours", "paper", "predicted (continuous)", "predicted (discrete)",
                  "peak dB", "run"],
-                [[b["case"], _f(b["bandwidth_hz"]), _f(b["paper_hz"]),
+                [[b["case"], _vs(b["bandwidth_hz"], b["paper_hz"]), _f(b["paper_hz"]),
                   _f(b["predicted_continuous_hz"]), _f(b["predicted_discrete_hz"]),
                   _f(b["peak_db"], 3), b["run_id"]] for b in summary["bandwidth"]]))
     out.append(("Step response (ours | paper | design module's discrete prediction)",
                 ["case", "step um", "rise ms", "paper", "predicted", "settling ms", "paper",
                  "predicted", "overshoot %", "predicted", "run"],
-                [[s["case"], _f(s["step_um"]), _f(s["rise_s"], 3, 1e3),
+                [[s["case"], _f(s["step_um"]), _vs(s["rise_s"], s["paper_rise_s"], 3, 1e3),
                   _f(s["paper_rise_s"], 3, 1e3), _f(s["predicted_rise_s"], 3, 1e3),
-                  _f(s["settling_s"], 3, 1e3), _f(s["paper_settling_s"], 3, 1e3),
+                  _vs(s["settling_s"], s["paper_settling_s"], 3, 1e3),
+                  _f(s["paper_settling_s"], 3, 1e3),
                   _f(s["predicted_settling_s"], 3, 1e3), _f(s["overshoot_pct"], 3),
                   _f(s["predicted_overshoot_pct"], 3), s["run_id"]]
                  for s in summary["step"]]))
@@ -259,8 +298,8 @@ def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]
             "hysteresis_vs_open_loop_lag_removed", "hysteresis_vs_pi_lag_removed")
     out.append(("PI+DPF reductions at 100 Hz, %",
                 ["reduction", "ours", "paper"],
-                [[k, _f(red.get(k)), _f(red["paper"].get(k.removesuffix("_lag_removed")))]
-                 for k in keys]))
+                [[k, _vs(red.get(k), red["paper"].get(k.removesuffix("_lag_removed"))),
+                  _f(red["paper"].get(k.removesuffix("_lag_removed")))] for k in keys]))
     return out
 
 
@@ -314,15 +353,24 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
     md += [f"- {n}" for n in notes] + ([""] if notes else [])
     for t, h, rows in tabs:
         md += [f"## {t}", "", _md_table(h, rows), ""]
-    md += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in fig_paths] + [""]
+        note = diff_note(t, rows)
+        if note:
+            md += [note, ""]
+    md += ["## Figures", ""]
+    for fp in fig_paths:
+        md += [f"![{fp.stem}]({fp.name})", "", f"*{fp.stem}*: {CAPTIONS.get(fp.stem, '')}", ""]
     md += ["## Runs", "", _md_table(runs_header, _runs_rows(summary)), ""]
     md_path = d / "report.md"
     md_path.write_text("\n".join(md), encoding="utf-8")
 
+    def td(c: str) -> str:
+        if c.startswith("**") and c.endswith("**"):   # differs from the paper: highlighted
+            return f"<td class='diff'>{html.escape(c[2:-2])}</td>"
+        return f"<td>{html.escape(c)}</td>"
+
     def htable(header: list[str], rows: list[list[str]]) -> str:
         th = "".join(f"<th>{html.escape(x)}</th>" for x in header)
-        trs = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
-                      for r in rows)
+        trs = "".join("<tr>" + "".join(td(c) for c in r) + "</tr>" for r in rows)
         return f"<table><tr>{th}</tr>{trs}</table>"
 
     body = [f"<h1>{html.escape(title)}</h1>",
@@ -331,16 +379,21 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
         body.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
     for t, h, rows in tabs:
         body += [f"<h2>{html.escape(t)}</h2>", htable(h, rows)]
+        note = diff_note(t, rows)
+        if note:
+            body.append("<p class='diffnote'>" + html.escape(note).replace(
+                "**bold**", "<span class='diff'>highlighted</span>") + "</p>")
     body.append("<h2>Figures</h2>")
     for name, png in figs:
         b64 = base64.b64encode(png).decode("ascii")
         body.append(f'<figure><img alt="{name}" src="data:image/png;base64,{b64}">'
-                    f"<figcaption>{name}</figcaption></figure>")
+                    f"<figcaption><b>{name}</b>: {html.escape(CAPTIONS.get(name, ''))}"
+                    "</figcaption></figure>")
     body += ["<h2>Runs</h2>", htable(runs_header, _runs_rows(summary))]
     style = ("body{font-family:sans-serif;max-width:1000px;margin:auto}"
              "table{border-collapse:collapse;margin:8px 0}"
              "td,th{border:1px solid #bbb;padding:3px 7px;text-align:right;font-size:13px}"
-             "img{max-width:100%}")
+             "img{max-width:100%}.diff{background:#ffe08a;font-weight:bold}")
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
             f"</title><style>{style}</style></head><body>{''.join(body)}</body></html>")
     html_path = d / "report.html"
