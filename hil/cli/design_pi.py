@@ -192,6 +192,10 @@ def cmd_joint(args: argparse.Namespace) -> int:
     design = load_design(args.design)
     loaded = load_plant(args.loaded or _default(DEFAULT_LOADED))
     timing, bench_path = _timing(args.bench)
+    if sys.stderr.isatty():         # the search is long; say so on a terminal only
+        print(f"hil design joint: searching DPF and PI gains that hold on {design.plant.name} "
+              f"and {loaded.name} ({'coarse, a few s' if args.quick else 'about 20-60 s'}) ...",
+              file=sys.stderr, flush=True)
     spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db)
     if args.quick:
         spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db,

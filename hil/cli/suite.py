@@ -13,7 +13,16 @@ from hil.suite import check_paths, run_suite
 def _run(args: argparse.Namespace) -> int:
     bench, loaded, designs = Path(args.bench), Path(args.loaded_bench), Path(args.designs)
     check_paths(bench, loaded, designs)
-    res = run_suite(bench, loaded, designs, Path(args.out), Path(args.logs), quick=args.quick)
+    import sys
+
+    show = args.progress or sys.stderr.isatty()
+
+    def progress(msg: str) -> None:   # to stderr, only on a terminal or with --progress
+        if show:
+            print(msg, file=sys.stderr, flush=True)
+
+    res = run_suite(bench, loaded, designs, Path(args.out), Path(args.logs), quick=args.quick,
+                    progress=progress)
     assert res.report is not None
     import json
 
@@ -42,4 +51,6 @@ def register(sub: Any) -> None:
     p.add_argument("--logs", default="logs", metavar="DIR",
                    help="runs are recorded under DIR/suite-<UTC>/ (default logs)")
     p.add_argument("--quick", action="store_true", help="short runs (tests, smoke checks)")
+    p.add_argument("--progress", action="store_true",
+                   help="one line per run on stderr even when it is not a terminal")
     p.set_defaults(func=_run)
