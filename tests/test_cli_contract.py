@@ -177,3 +177,23 @@ def test_help_says_defaults_and_units(capsys: pytest.CaptureFixture[str]) -> Non
     for name in ("bandwidth", "step", "triangle", "hysteresis", "sine", "chirp", "hold"):
         assert re.search(rf"^  {name} +\(", text, re.M), name
     assert "--freq-hz 10 --pp-um 10 --cycles 2" in text
+
+
+def test_the_readme_exit_codes_are_the_codes() -> None:
+    """README: '20-26 a safety stop (missing samples, heartbeat lost, sensor range, sensor
+    frozen, overruns, box error, control fault); 130/143 SIGINT/SIGTERM' -- the same
+    numbers, in the same order, as StopReason; 2 and 3 as the error classes say."""
+    from drivers.errors import BoxError, DriverConfigError, LinkError
+    from hil.errors import BenchError, ConfigError, LogError
+    from hil.loop.safety import StopReason
+
+    text = " ".join((ROOT / "README.md").read_text().split())
+    m = re.search(r"20-26 a safety stop \(([^)]*)\); 130/143 SIGINT/SIGTERM", text)
+    assert m, "README's exit code paragraph changed"
+    names = [s.strip().replace(" ", "_") for s in m.group(1).split(",")]
+    by_code = {r.exit_code: r.text for r in StopReason}
+    assert [by_code[c] for c in range(20, 27)] == names
+    assert (by_code[130], by_code[143], by_code[3]) == ("interrupted", "terminated",
+                                                        "box_unreachable")
+    assert {e.exit_code for e in (ConfigError, BenchError, LogError, DriverConfigError)} == {2}
+    assert BoxError.exit_code == LinkError.exit_code == 3
