@@ -101,8 +101,8 @@ def _json_everywhere(parser: argparse.ArgumentParser) -> None:
             for p in action.choices.values():
                 _json_everywhere(p)
             return
-    if parser.get_default("func") is None:
-        return
+    if parser.get_default("func") is None or parser.get_default("streams"):
+        return          # a group, or a server that streams its output (hil emulator)
     if not any("--json" in a.option_strings for a in parser._actions):
         parser.add_argument("--json", action="store_true",
                             help="print one JSON object: exit code and the text output lines")

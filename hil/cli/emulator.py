@@ -23,4 +23,4 @@ def register(sub: Any) -> None:
         "'emulator-ready ...' once it is on the bus.",
     )
     p.add_argument("--bench", required=True, metavar="FILE", help="bench file (box: + emulator:)")
-    p.set_defaults(func=_run)
+    p.set_defaults(func=_run, streams=True)   # no --json envelope: it prints as it serves
