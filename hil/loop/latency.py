@@ -176,6 +176,10 @@ def measure(bench: Bench, design: Design, ts_s: float, seconds: float, priority:
     ``bench`` gives the box and emulator; its pacing, Ts and ``realtime.priority`` are
     replaced by real time, ``ts_s`` and ``priority`` (overruns warn, never stop).
     """
+    emu = bench.emulator or {}
+    if not bench.emulator or emu.get("run", "inprocess") != "inprocess":
+        raise ConfigError(f"{bench.source}: key 'emulator.run': expected an in-process emulator "
+                          "(hil latency measures the loop, not a real box's link)")
     if rounds < 1:
         raise ConfigError(f"latency: --rounds: expected an integer >= 1, got {rounds}")
     if not (ts_s > 0 and seconds > 0):
