@@ -120,3 +120,32 @@ def test_export_refuses_what_it_cannot_do(recorded: tuple[Path, list[can.Message
         export_can(res.path, tmp_path / "x.asc")
     assert main(["export", "--can", str(res.path), "--out", str(tmp_path / "y.asc")]) == 2
     assert not (tmp_path / "y.asc").exists()
+
+
+def test_dbc_for_a_bench_scales_its_converters(tmp_path: Path) -> None:
+    """A 12-bit +-10 V box on node 5: the exported DBC decodes its frames in volts."""
+    import cantools
+    from exec_support import bench_file
+
+    from hil.loop.bench import load_bench
+    from hil.loop.boxconfig import box_config
+
+    bf = bench_file(tmp_path, box={"node_id": 5, "dac": {"min_v": -10.0, "max_v": 10.0,
+                                                         "bits": 12},
+                                   "adc": {"min_v": -5.0, "max_v": 5.0, "bits": 14}})
+    out = tmp_path / "box.dbc"
+    assert main(["export", "--dbc", "--bench", str(bf), "--out", str(out)]) == 0
+    db = cantools.database.load_file(str(out))
+    cfg = box_config(load_bench(bf))
+    ids = codec.cob_ids(5)
+    assert {m.name: m.frame_id for m in db.messages}["SAMPLE"] == ids.sample == 0x185
+    for code in (0, 1, 2047, 2048, 4095):
+        data = codec.encode_command(codec.code_to_wire(code, 12), 3)
+        v = db.decode_message(ids.command, data)["DacCode"]
+        assert v == pytest.approx(-10.0 + code * 20.0 / 4095, abs=1e-9)
+    for code in (0, 8191, 16383):
+        data = codec.encode_sample(codec.code_to_wire(code, 14), 3, 0)
+        fmt = codec.WireFormat.of_box(cfg)
+        assert db.decode_message(ids.sample, data)["AdcCode"] == pytest.approx(
+            fmt.adc_min_v + code * fmt.adc_lsb_v, abs=1e-9)
+    assert main(["export", "--dbc", "--out", str(tmp_path / "x.dbc")]) == 2   # no --bench

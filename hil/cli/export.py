@@ -1,4 +1,5 @@
-"""``hil export --can FILE.mcap --out FILE.{asc,blf,log}``: a run's CAN frames for CAN tools.
+"""``hil export --can FILE.mcap --out FILE.{asc,blf,log}``: a run's CAN frames for CAN tools;
+``hil export --dbc --bench FILE --out FILE.dbc``: the DBC for that bench's box.
 
 Reads the log's ``/can`` channel (bench key ``record.can_frames: true``,
 :mod:`hil.log.canframes`) and writes every frame with python-can's own writer
@@ -58,9 +59,39 @@ def export_can(log: Path, out: Path, channel: str = "hil") -> int:
     return int(rows.shape[0])
 
 
+def export_dbc(bench_path: Path, out: Path) -> str:
+    """Write ``drivers/box.dbc`` for the bench's box (node id, converter volts)."""
+    from drivers.dbc import box_dbc
+    from hil.errors import ConfigError
+    from hil.loop.bench import load_bench
+    from hil.loop.boxconfig import box_config
+
+    if out.suffix.lower() != ".dbc":
+        raise ConfigError(f"--out {out}: expected a file ending in .dbc")
+    if out.exists():
+        raise ConfigError(f"--out {out}: file exists; refusing to overwrite it")
+    bench = load_bench(bench_path)
+    text = box_dbc(box_config(bench))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text, encoding="utf-8")
+    return text
+
+
 def _run(args: argparse.Namespace) -> int:
     from hil.cli.output import print_json
+    from hil.errors import ConfigError
 
+    if args.dbc:
+        if args.bench is None or args.can is not None:
+            raise ConfigError("--dbc: expected --bench FILE (and no --can)")
+        export_dbc(args.bench, args.out)
+        if args.json:
+            print_json({"out": str(args.out), "format": "DBC", "bench": str(args.bench)})
+        else:
+            print(f"hil export: the DBC of {args.bench}'s box -> {args.out}")
+        return 0
+    if args.can is None:
+        raise ConfigError("hil export: expected --can FILE.mcap, or --dbc --bench FILE")
     n = export_can(args.can, args.out)
     fmt = FORMATS[args.out.suffix.lower()]
     if args.json:
@@ -73,13 +104,18 @@ def _run(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     """Add ``hil export``."""
     p: argparse.ArgumentParser = sub.add_parser(
-        "export", help="a run's CAN frames (/can) as .asc, .blf or .log for CAN tools",
+        "export", help="a run's CAN frames (/can) as .asc, .blf or .log, or the box's DBC",
         description="Write the CAN frames a run recorded (bench key record.can_frames: true) "
                     "with python-can's writer for the output's suffix: .asc (Vector ASC), .blf "
-                    "(Vector BLF), .log (candump), .csv, .trc. Exit code 2 when the log has "
-                    "no /can channel or the suffix is unknown.")
-    p.add_argument("--can", required=True, type=Path, metavar="FILE.mcap",
+                    "(Vector BLF), .log (candump), .csv, .trc. With --dbc --bench FILE: the DBC "
+                    "for that bench's box. Exit code 2 when the log has no /can channel or the "
+                    "suffix is unknown.")
+    p.add_argument("--can", type=Path, metavar="FILE.mcap",
                    help="run log recorded with record.can_frames: true")
+    p.add_argument("--dbc", action="store_true",
+                   help="write drivers/box.dbc for the box of --bench instead: its node's "
+                        "COB-IDs, DacCode/AdcCode in volts of its converters")
+    p.add_argument("--bench", type=Path, metavar="FILE", help="bench file (with --dbc)")
     p.add_argument("--out", required=True, type=Path, metavar="FILE",
                    help="output file; its suffix picks the format (.asc, .blf, .log, .csv, .trc)")
     p.add_argument("--json", action="store_true",
