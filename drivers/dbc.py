@@ -19,7 +19,8 @@ def box_dbc(cfg: BoxConfig) -> str:
     import cantools
     from cantools.database.conversion import BaseConversion
 
-    db = cantools.database.load_file(str(codec.DBC_PATH))
+    db = cantools.database.can.Database()
+    db.add_dbc_file(str(codec.DBC_PATH))
     ids = codec.cob_ids(cfg.node_id)
     for name, fid in (("COMMAND", ids.command), ("SAMPLE", ids.sample),
                       ("HEARTBEAT", ids.heartbeat), ("SDO_REQUEST", ids.sdo_request),

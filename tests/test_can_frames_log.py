@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import can
 import numpy as np
@@ -135,7 +136,7 @@ def test_dbc_for_a_bench_scales_its_converters(tmp_path: Path) -> None:
                                    "adc": {"min_v": -5.0, "max_v": 5.0, "bits": 14}})
     out = tmp_path / "box.dbc"
     assert main(["export", "--dbc", "--bench", str(bf), "--out", str(out)]) == 0
-    db = cantools.database.load_file(str(out))
+    db: Any = cantools.database.load_file(str(out))
     cfg = box_config(load_bench(bf))
     ids = codec.cob_ids(5)
     assert {m.name: m.frame_id for m in db.messages}["SAMPLE"] == ids.sample == 0x185
