@@ -110,10 +110,6 @@ class EmulatorProcess:
                         with contextlib.suppress(subprocess.TimeoutExpired):
                             self.proc.wait(timeout=min(max(left, 0.0), 2.0))
                         break
-        if self.proc.poll() is None and time.monotonic() < deadline:
-            # its stdout ended: it is exiting (the status comes a moment after the EOF)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                self.proc.wait(timeout=min(2.0, max(deadline - time.monotonic(), 0.0)))
         what = ("exited before it was ready" if self.proc.poll() is not None
                 else f"was not ready within {self.start_timeout_s:g} s")
         err = self._stop_and_collect()
