@@ -68,6 +68,9 @@ class Sample:
     volts: float      #: sensor volts
     status: int       #: status bits from the box (see the DBC)
     t_ns: int         #: host monotonic receive time, ns
+    #: sequence numbers of earlier cycles that got no sample in time, whose samples came
+    #: since the last sample returned (late, not lost)
+    late_seqs: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,14 @@ steps in the caller's thread (``peer.service()``) right before it looks for a
 frame (the in-process emulator, so that a lockstep cycle needs no thread
 switch), and a *companion*: a context manager entered before the bus opens
 and left after it closes (an emulator process).
+
+Clock. By default the driver judges time on ``time.monotonic_ns``. Given
+``step_ns`` (a bench paced in lockstep), its clock is the number of cycles run
+times ``step_ns``: the heartbeat timeout is then counted in steps (the same step
+every run), and with a peer a sample the peer still holds for its wire time is
+waited for rather than timed out on the wall clock. A sample that answers an
+earlier cycle which got none is *late*; the sample returned next lists those
+sequence numbers (``Sample.late_seqs``).
 """
 
 from __future__ import annotations
@@ -42,6 +50,10 @@ log = logging.getLogger(__name__)
 _HB_POLL_S = 0.05
 #: samples kept when health() drains the bus between reads
 _STASH_MAX = 64
+#: cycles remembered as lost, for late answers to them
+_LOST_MAX = 256
+#: step clock with a peer: the longest wall time a sample the peer still holds is waited for
+_STEP_WAIT_CAP_S = 1.0
 
 
 class Peer(Protocol):
@@ -63,7 +75,8 @@ class CanBox(Box):
     backend = "can"
 
     def __init__(self, cfg: BoxConfig, safe_v: float, peer: Peer | None = None,
-                 companion: AbstractContextManager[object] | None = None) -> None:
+                 companion: AbstractContextManager[object] | None = None,
+                 step_ns: int | None = None) -> None:
         super().__init__()
         self.cfg = cfg
         self.safe_v = safe_v
@@ -76,6 +89,10 @@ class CanBox(Box):
         self._canopen = cfg.cycle == "canopen"
         self._fmt = codec.WireFormat.of_box(cfg)
         self._hb_timeout_ns = int(cfg.heartbeat_timeout_s * 1e9)
+        self._step_ns = int(step_ns) if step_ns else 0
+        self.steps = 0                       #: cycles run (the step clock)
+        self._lost_seqs: deque[int] = deque(maxlen=_LOST_MAX)
+        self._late_seqs: list[int] = []
         self.sent = 0
         self.received = 0
         self.late = 0
@@ -94,10 +111,17 @@ class CanBox(Box):
         c = self.cfg.can
         return f"box node {self.cfg.node_id} on {c.interface}:{c.channel}"
 
+    def now_ns(self) -> int:
+        """The driver's clock: steps run x ``step_ns`` on a step clock, else monotonic."""
+        return self.steps * self._step_ns if self._step_ns else time.monotonic_ns()
+
     # ------------------------------------------------------------ link
     def _open_link(self) -> None:
         self.sent = self.received = self.late = self.lost = self.bad = 0
         self.last_heartbeat_ns = self.nmt_state = None
+        self.steps = 0
+        self._lost_seqs.clear()
+        self._late_seqs.clear()
         self._stash.clear()
         if self.cfg.can.filters is None:
             filters: list[dict[str, Any]] | None = [
@@ -220,6 +244,7 @@ class CanBox(Box):
         bus = self._bus
         if bus is None:
             raise BoxError(f"{self.where}: not open")
+        self.steps += 1
         try:
             bus.send(self._command(seq, code))
             if self._canopen:
@@ -244,6 +269,8 @@ class CanBox(Box):
         peer = self.peer
         sample_id = self.ids.sample
         deadline = -1.0
+        if self._step_ns and peer is not None:
+            timeout_s = max(timeout_s, _STEP_WAIT_CAP_S)   # the step clock judges, not this
         fast = self._fast
         stash = self._stash
         msg: can.Message | None
@@ -259,6 +286,7 @@ class CanBox(Box):
                 if msg is None:
                     if not more or expired:
                         self.lost += 1
+                        self._lost_seqs.append(seq)
                         return None
                     if deadline < 0:
                         deadline = time.perf_counter() + timeout_s
@@ -272,6 +300,7 @@ class CanBox(Box):
                 msg = bus.recv(left) if left > 0 else None
                 if msg is None:
                     self.lost += 1
+                    self._lost_seqs.append(seq)
                     return None
             if msg.arbitration_id != sample_id or msg.is_error_frame:
                 self._dispatch_other(msg)
@@ -286,10 +315,17 @@ class CanBox(Box):
             if d == 0:
                 fmt = self._fmt
                 code = (wire >> fmt.adc_shift) + fmt.adc_offset
+                late: tuple[int, ...] = ()
+                if self._late_seqs:
+                    late = tuple(self._late_seqs)
+                    self._late_seqs.clear()
                 return Sample(seq, code, fmt.adc_min_v + code * fmt.adc_lsb_v, status,
-                              time.monotonic_ns())
+                              time.monotonic_ns(), late)
             if d < 0x8000:
                 self.late += 1
+                if s in self._lost_seqs:      # an earlier cycle's sample after all
+                    self._lost_seqs.remove(s)
+                    self._late_seqs.append(s)
             else:
                 self.bad += 1     # answers a sequence number not sent yet
 
@@ -305,7 +341,7 @@ class CanBox(Box):
                 self.bad += 1
                 return
             self.nmt_state = msg.data[0]
-            self.last_heartbeat_ns = time.monotonic_ns()
+            self.last_heartbeat_ns = self.now_ns()
         elif aid == self.ids.sample:
             self.received += 1
             self.late += 1    # a sample outside any read: it answered an older cycle
@@ -332,6 +368,6 @@ class CanBox(Box):
     def _health(self) -> Health:
         self._drain()
         last = self.last_heartbeat_ns
-        alive = last is not None and time.monotonic_ns() - last <= self._hb_timeout_ns
+        alive = last is not None and self.now_ns() - last <= self._hb_timeout_ns
         return Health(alive=alive, last_heartbeat_ns=last, sent=self.sent, received=self.received,
                       late=self.late, lost=self.lost, bad=self.bad)

@@ -109,8 +109,9 @@ def test_realtime_overruns_stop_when_told(tmp_path: Path) -> None:
 
 def test_realtime_run_logs_timing(tmp_path: Path) -> None:
     b = bench(tmp_path, pacing="realtime", ts_s=2e-4)
+    # at 200 us the paper's PI+DPF has PM 25 deg: the pre-flight gate refuses it unless forced
     res = run(b, paper_design(), make("hold", {"duration_s": 0.1}), "pi+dpf",
-              out=tmp_path / "rt.mcap")
+              out=tmp_path / "rt.mcap", force=True)
     assert res.exit_code == 0
     log = read_run(res.path)
     tm = log.timing
@@ -189,7 +190,8 @@ def test_link_budget_refuses_unless_forced(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("sig", "reason", "code"), [(signal.SIGINT, "interrupted", 130),
-                                                     (signal.SIGTERM, "terminated", 143)])
+                                                     (signal.SIGTERM, "terminated", 143),
+                                                     (signal.SIGHUP, "hangup", 129)])
 def test_signal_stops_cleanly(tmp_path: Path, sig: int, reason: str, code: int) -> None:
     paper_design(tmp_path)
     out = tmp_path / "sig.mcap"
@@ -222,8 +224,13 @@ def test_limiter_and_ramp() -> None:
     assert lim(0.7) == (0.7, 0)
     u, f = lim(-3.0)
     assert u == pytest.approx(0.2) and f == int(LoopFlags.DAC_SATURATED | LoopFlags.SLEW_LIMITED)
-    r = stop_ramp(4.0, 0.0, 1000.0, 5e-5)
+    r = list(stop_ramp(4.0, 0.0, 1000.0, 5e-5))
     assert len(r) == 81 and r[-1] == 0.0 and max(abs(np.diff([4.0, *r]))) <= 0.05 + 1e-12
+    # bounded: at most max_steps (then faster), computed one value at a time
+    slow = stop_ramp(4.0, 0.0, 1e-9, 5e-5, max_steps=10_000)
+    assert len(slow) == 10_001
+    r = list(slow)
+    assert r[-1] == 0.0 and max(abs(np.diff([4.0, *r]))) == pytest.approx(4e-4)
 
 
 def test_a_box_that_cannot_open_is_recorded_and_exits_3(tmp_path: Path) -> None:

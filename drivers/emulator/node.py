@@ -24,6 +24,10 @@ sent), ``corrupt_rate`` (sent one byte short: fails to decode),
 after the next cycle's sample), ``duplicate_rate`` (sent twice);
 ``heartbeat_stop_at_cycle`` silences the heartbeat from that SYNC on. The
 sensor freeze is the stage's (it sets ``SENSOR_FROZEN``).
+
+Given ``step_ns`` (a bench paced in lockstep) the heartbeat is clocked by SYNC
+too: one every ``heartbeat_period_s / step_ns`` cycles, so that a lockstep run
+sees it at the same steps every time.
 """
 
 from __future__ import annotations
@@ -80,10 +84,13 @@ class EmulatorNode:
         faults.
     initial_code : int
         DAC code held until the first command arrives.
+    step_ns : int, optional
+        The loop's step in lockstep: the heartbeat is then sent every so many SYNCs, not on
+        the wall clock.
     """
 
     def __init__(self, cfg: BoxConfig, stage: StageLike, faults: FaultConfig | None = None,
-                 initial_code: int = 0) -> None:
+                 initial_code: int = 0, step_ns: int | None = None) -> None:
         self.cfg = cfg
         self.stage = stage
         self.faults = faults if faults is not None else FaultConfig()
@@ -93,6 +100,8 @@ class EmulatorNode:
         self._canopen = cfg.cycle == "canopen"
         self._fmt = codec.WireFormat.of_box(cfg)
         self._hb_period_ns = int(cfg.heartbeat_period_s * 1e9)
+        #: heartbeat every this many SYNCs (0: on the wall clock)
+        self._hb_cycles = max(round(self._hb_period_ns / step_ns), 1) if step_ns else 0
         wire = budget(cfg, 1.0).cycle_s   # Ts does not change the wire time
         self.wire_time_ns = round(wire * 1e9)
         self._initial_code = initial_code
@@ -114,7 +123,8 @@ class EmulatorNode:
         self._delayed: list[tuple[int, can.Message]] = []          # fault: later cycles
         self._held: can.Message | None = None                       # fault: reorder
         self._hb_stopped = False
-        self._next_hb_ns = 0
+        self._next_hb_ns = 1 << 62 if self._hb_cycles else 0
+        self._next_hb_cycle = self._hb_cycles
 
     # ------------------------------------------------------------ lifecycle
     def __enter__(self) -> EmulatorNode:
@@ -133,7 +143,8 @@ class EmulatorNode:
         self._rng = random.Random(self.faults.seed)
         self._reset_protocol()
         self._heartbeat(codec.NmtState.BOOT_UP)
-        self._next_hb_ns = time.monotonic_ns() + self._hb_period_ns
+        if not self._hb_cycles:
+            self._next_hb_ns = time.monotonic_ns() + self._hb_period_ns
 
     def close(self) -> None:
         """Leave the bus. Idempotent."""
@@ -247,6 +258,10 @@ class EmulatorNode:
         hb_stop_at = self._hb_stop_at
         if hb_stop_at is not None and cycle >= hb_stop_at:
             self._hb_stopped = True
+        if self._hb_cycles and cycle >= self._next_hb_cycle:
+            self._next_hb_cycle = cycle + self._hb_cycles
+            if not self._hb_stopped:
+                self._heartbeat(self.state)
         if self._delayed:
             ready = [m for c, m in self._delayed if c <= cycle]
             self._delayed = [(c, m) for c, m in self._delayed if c > cycle]

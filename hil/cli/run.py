@@ -1,14 +1,16 @@
 """``hil run``: one experiment on a bench, recorded to ``logs/<run_id>.mcap``.
 
 Exit codes: 0 completed; 2 bad input; 3 link budget refused or box unreachable;
-130 SIGINT; 143 SIGTERM; 20 missing samples; 21 heartbeat lost; 22 sensor out
-of range; 23 sensor frozen; 24 real-time overruns; 25 box error; 26 non-finite
-command (see :class:`hil.loop.safety.StopReason`).
+4 pre-flight gate refused the design (nothing ran); 130 SIGINT; 143 SIGTERM;
+129 SIGHUP; 20 missing samples; 21 heartbeat lost; 22 sensor out of range;
+23 sensor frozen; 24 real-time overruns; 25 box error; 26 control fault; 27
+internal fault; 28 recording failed (see :class:`hil.loop.safety.StopReason`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -49,7 +51,8 @@ def register(sub: Any) -> None:
     p.add_argument("--out", type=Path, default=None, help="log file (default logs/<run_id>.mcap)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--force", action="store_true",
-                   help="run even when the link budget says Ts does not fit")
+                   help="run even when the link budget says Ts does not fit, or the "
+                        "pre-flight gate refuses the design (recorded as a warning)")
     p.set_defaults(func=main)
 
 
@@ -78,9 +81,10 @@ class _Progress:
         if frac < 1.0 and now - self.last < 1.0:
             return
         self.last = now
-        print(f"\rhil run: {100 * frac:5.1f} % of {self.total_s:.2f} s "
-              f"({now - self.t0:.1f} s wall)", end="" if frac < 1.0 else "\n",
-              file=sys.stderr, flush=True)
+        with contextlib.suppress(OSError):     # a terminal that is gone (SIGHUP)
+            print(f"\rhil run: {100 * frac:5.1f} % of {self.total_s:.2f} s "
+                  f"({now - self.t0:.1f} s wall)", end="" if frac < 1.0 else "\n",
+                  file=sys.stderr, flush=True)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -91,6 +95,12 @@ def main(args: argparse.Namespace) -> int:
     prog = _Progress(exp.total_s) if exp.total_s >= 2.0 and not args.json else None
     res = run(bench, design, exp, args.controller, out=args.out, seed=args.seed,
               progress=prog, force=args.force)
+    with contextlib.suppress(OSError):     # the run is over; a terminal may be gone (SIGHUP)
+        _report(args, res)
+    return res.exit_code
+
+
+def _report(args: argparse.Namespace, res: Any) -> None:
     if args.json:
         print_json(res.as_json())
     else:
@@ -100,8 +110,9 @@ def main(args: argparse.Namespace) -> int:
               f"{res.sim_s:.3f} s simulated in {res.wall_s:.2f} s wall")
         print(f"  samples    {res.missing_samples} missing, {res.late_samples} late; "
               f"overruns {res.overruns}")
+        if res.steps_unrecorded:
+            print(f"  unrecorded {res.steps_unrecorded} steps (the log could not be written)")
         print(f"  exit code  {res.exit_code}")
     if res.exit_code != 0:
         print(f"hil run: stopped: {res.stop_reason}: {res.message} (exit {res.exit_code})",
-              file=sys.stderr)
-    return res.exit_code
+              file=sys.stderr, flush=True)

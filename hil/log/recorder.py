@@ -35,7 +35,7 @@ import queue
 import struct
 import threading
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -142,11 +142,15 @@ class Recorder:
         SCHED_FIFO priority of the writer thread (0: unchanged). A real-time loop at
         SCHED_FIFO needs its writer at real-time priority too: a writer preempted by
         ordinary processes while it holds the GIL would stall the loop (inversion).
+    on_error : callable, optional
+        Called once, with the exception, when a write first fails (from the writer thread
+        or inline); nothing is written after it. ``error`` holds it too.
     """
 
     def __init__(self, path: Path, start_unix_ns: int, ts_ns: int, chunk_steps: int = 1000,
                  queue_chunks: int = 64, threaded: bool = True,
-                 writer_priority: int = 0) -> None:
+                 writer_priority: int = 0,
+                 on_error: Callable[[BaseException], None] | None = None) -> None:
         self.path = Path(path)
         self.start_unix_ns = int(start_unix_ns)
         self.ts_ns = int(ts_ns)
@@ -163,6 +167,7 @@ class Recorder:
         self._thread: threading.Thread | None = None
         self._f: BinaryIO | None = None
         self._error: BaseException | None = None
+        self._on_error = on_error
         self._stats = _Stats()
         self._chunk_index: list[ChunkIndex] = []
         self._meta_index: list[MetadataIndex] = []
@@ -300,7 +305,7 @@ class Recorder:
                 try:
                     self._handle(item)
                 except Exception as exc:
-                    self._error = exc
+                    self._failed(exc)
             return
         if item is None:               # closing: wait for room, order kept
             for it in self._backlog:
@@ -317,6 +322,21 @@ class Recorder:
                 return
             self._backlog.pop(0)
 
+    @property
+    def error(self) -> BaseException | None:
+        """The first write error, or None."""
+        return self._error
+
+    @property
+    def loop_written(self) -> int:
+        """``/loop`` messages in chunks written completely to the file."""
+        return self._stats.counts[LOOP_CH]
+
+    def _failed(self, exc: BaseException) -> None:
+        self._error = exc
+        if self._on_error is not None:
+            self._on_error(exc)
+
     def _run(self) -> None:
         if self.writer_priority > 0:
             try:
@@ -331,7 +351,7 @@ class Recorder:
                 try:
                     self._handle(item)
                 except BaseException as exc:  # reported by close(); the loop must go on
-                    self._error = exc
+                    self._failed(exc)
 
     def _write(self, data: bytes) -> None:
         assert self._f is not None
@@ -397,6 +417,7 @@ class Recorder:
         out = b"".join((head, cname, struct.pack("<Q", len(comp)), comp, index_head, body))
         index_len = len(index_head) + len(body)
         start = self._pos
+        self._write(out)     # counted and indexed once it is in the file
         self._chunk_index.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
             chunk_length=chunk_len, message_index_offsets={channel: start + chunk_len},
@@ -408,7 +429,6 @@ class Recorder:
         st.end = max(st.end, t1)
         st.chunks += 1
         st.counts[channel] += n
-        self._write(out)
 
     def _finish(self) -> None:
         b = RecordBuilder()

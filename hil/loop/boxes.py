@@ -96,7 +96,13 @@ def can_box(bench: Bench) -> Box:
 
         check_process_bus(cfg)
         companion = EmulatorProcess(emulator_command(bench.source), bench.source)
-    return CanBox(cfg, bench.limits.safe_v, peer=peer, companion=companion)
+    return CanBox(cfg, bench.limits.safe_v, peer=peer, companion=companion,
+                  step_ns=_step_ns(bench))
+
+
+def _step_ns(bench: Bench) -> int | None:
+    """Lockstep: the step, for the driver's and the emulator's step clock (None: wall)."""
+    return round(bench.ts_s * 1e9) if bench.pacing == "lockstep" else None
 
 
 def node_for_bench(bench: Bench, cfg: BoxConfig) -> EmulatorNode:
@@ -111,7 +117,7 @@ def node_for_bench(bench: Bench, cfg: BoxConfig) -> EmulatorNode:
     full = (1 << cfg.dac.bits) - 1
     span = cfg.dac.max_v - cfg.dac.min_v
     initial = int(min(max(round((bench.limits.safe_v - cfg.dac.min_v) / span * full), 0), full))
-    return EmulatorNode(cfg, stage, ecfg.faults, initial_code=initial)
+    return EmulatorNode(cfg, stage, ecfg.faults, initial_code=initial, step_ns=_step_ns(bench))
 
 
 # ---------------------------------------------------------------- the emulator as a process

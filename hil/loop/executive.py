@@ -20,10 +20,18 @@ lateness on ``/timing``, counts overruns (a step starting more than Ts late)
 and applies ``bench.realtime`` (warn, or stop after N in a row). The garbage
 collector is frozen and disabled inside the loop.
 
+Whatever is raised inside the loop (the controller, the box and its emulator,
+the recorder, the executive itself) stops the run like any other stop: the
+output ramps to the safe value, and the log gets the exception's one line and
+its result record. A write error of the log (disk full) is a stop of its own.
+
 Exit codes (:class:`hil.loop.safety.StopReason`): 0 completed, 130 SIGINT,
-143 SIGTERM, 20 missing samples, 21 heartbeat lost, 22 sensor out of range,
-23 sensor frozen, 24 real-time overruns, 25 box error, 26 non-finite command;
-before the first step: 2 bad input, 3 link budget refused or box unreachable.
+143 SIGTERM, 129 SIGHUP, 20 missing samples, 21 heartbeat lost, 22 sensor out
+of range, 23 sensor frozen, 24 real-time overruns, 25 box error, 26 control
+fault (non-finite command, or the controller raised), 27 internal fault
+(anything else raised in the loop), 28 recording failed; before the first
+step: 2 bad input, 3 link budget refused or box unreachable, 4 pre-flight gate
+refused the design (:mod:`hil.loop.preflight`).
 """
 
 from __future__ import annotations
@@ -36,7 +44,8 @@ import math
 import socket
 import subprocess
 import time
-from collections.abc import Callable
+import traceback
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,7 +54,8 @@ from drivers.errors import BoxError, LinkError
 from drivers.linkbudget import budget
 from hil import __version__, yamlio
 from hil.design.designfile import Design
-from hil.log.recorder import ERROR, INFO, WARNING, Recorder
+from hil.errors import LogError
+from hil.log.recorder import DEBUG, ERROR, INFO, WARNING, Recorder
 from hil.log.schema import LoopFlags
 from hil.loop import pacing
 from hil.loop.bench import Bench
@@ -53,10 +63,21 @@ from hil.loop.boxconfig import box_config
 from hil.loop.boxes import open_box
 from hil.loop.controllers import Controller, make_controller
 from hil.loop.experiments import Experiment
-from hil.loop.safety import MESSAGES, Limiter, SampleGuard, StopReason, stop_ramp
+from hil.loop.preflight import Preflight, preflight
+from hil.loop.safety import (
+    MESSAGES,
+    Limiter,
+    SampleGuard,
+    StopReason,
+    max_ramp_steps,
+    stop_ramp,
+)
 
-#: heartbeat checked every this many steps (100 ms at 20 kHz; off the chunk boundary)
+#: heartbeat checked at most every this many steps (100 ms at 20 kHz; off the chunk
+#: boundary), more often when the heartbeat timeout is shorter (see :func:`health_every`)
 HEALTH_EVERY = 2000
+#: lockstep log chunks, messages per channel: what a SIGKILL may lose at most
+LOCKSTEP_CHUNK_STEPS = 1000
 #: progress reported every this many steps
 PROGRESS_EVERY = 10_000
 
@@ -85,6 +106,7 @@ class RunResult:
     wall_s: float = 0.0
     sim_s: float = 0.0
     recorder_backlog_max: int = 0
+    steps_unrecorded: int = 0   #: steps run but not in the log (a failed recording)
 
     def as_json(self) -> dict[str, Any]:
         """The summary ``hil run --json`` prints."""
@@ -112,6 +134,20 @@ def check_link(bench: Bench, force: bool = False) -> str:
                             "choose a longer ts_s or pass --force")
         return text + " -- does NOT fit, going on (--force)"
     return text
+
+
+def health_every(heartbeat_timeout_s: float, ts_s: float) -> int:
+    """Steps between heartbeat checks: a divisor of :data:`HEALTH_EVERY`, at most half the
+    heartbeat timeout in steps (a loss is seen within 1.5 timeouts)."""
+    half = max(int(heartbeat_timeout_s / ts_s) // 2, 1)
+    return max(d for d in range(1, HEALTH_EVERY + 1) if HEALTH_EVERY % d == 0 and d <= half)
+
+
+def one_line(exc: BaseException) -> str:
+    """``Type: first line of the message`` (at most 300 characters)."""
+    text = str(exc).strip().splitlines()
+    line = f"{type(exc).__name__}: {text[0]}" if text and text[0] else type(exc).__name__
+    return line if len(line) <= 300 else line[:297] + "..."
 
 
 def run_id_for(experiment: str, controller: str, logs: Path, now: _dt.datetime) -> str:
@@ -160,7 +196,8 @@ def run(
     progress : callable, optional
         Called with the fraction done (0..1) every few thousand steps.
     force : bool
-        Go on when the link budget says Ts does not fit.
+        Go on when the link budget says Ts does not fit, or the pre-flight gate refuses
+        the design (recorded as a warning).
     box : Box, optional
         An unopened box to use instead of ``hil.loop.boxes.open_box(bench)``.
     """
@@ -169,12 +206,14 @@ def run(
     ctrl, spec = make_controller(controller, design, ts, lim.dac_min_v, lim.dac_max_v,
                                  bench.dpf_interp_order)
     link_text = check_link(bench, force)
+    gate = preflight(bench, design, controller)
     if seed is not None and bench.emulator is not None:
         bench = dataclasses.replace(bench, emulator={**bench.emulator, "seed": int(seed)})
     used_seed = seed if seed is not None else (bench.emulator or {}).get("seed", "")
     sens = design.plant.sensor_v_per_um
     start_um = lim.safe_v * float(design.plant.dc_gain()) / sens
-    r_um = experiment.reference(ts, start_um)
+    blocks = experiment.reference_blocks(ts, start_um)
+    n = experiment.steps(ts)
     now = _dt.datetime.now(_dt.UTC)
     logs_dir = Path(logs_dir)
     if out is None:
@@ -194,53 +233,105 @@ def run(
         "start_utc": now.strftime("%Y-%m-%dT%H:%M:%S.%fZ"),
         "controller_spec": json.dumps(dataclasses.asdict(spec)),
         "link": link_text,
+        "preflight": json.dumps({**gate.as_metadata(), "forced": force and not gate.ok},
+                                default=str),
     }
-    the_box = box if box is not None else open_box(bench)
-    rt = bench.realtime
-    if bench.pacing == "realtime":
-        # in real time the chunks are small and written inline, in the step's slack: a
-        # writer thread takes the GIL back and forth with the loop (see docs/executive.md)
-        prio = rt.priority
-        rec_ctx = Recorder(path, start_unix_ns, ts_ns, chunk_steps=rt.chunk_steps,
+    t_wall = time.perf_counter()
+    res: _LoopOut | None = None
+    with pacing.Signals() as sigs:
+        def on_error(exc: BaseException) -> None:     # the recorder's first write error
+            sigs.got.append(StopReason.RECORDING_FAILED)
+
+        rt = bench.realtime
+        if bench.pacing == "realtime":
+            # in real time the chunks are small and written inline, in the step's slack: a
+            # writer thread takes the GIL back and forth with the loop (docs/executive.md)
+            prio = rt.priority
+            rec = Recorder(path, start_unix_ns, ts_ns, chunk_steps=rt.chunk_steps,
                            threaded=rt.writer_thread,
-                           writer_priority=max(prio - 1, 1) if prio else 0)
-    else:
-        rec_ctx = Recorder(path, start_unix_ns, ts_ns)
-    with pacing.Signals() as sigs, rec_ctx as rec:
-        rec.metadata("hil.run", meta)
-        rec.attachment("design.yaml", "application/yaml",
-                       _file_text(design.source, design.to_dict()))
-        rec.attachment("bench.yaml", "application/yaml", _file_text(bench.source, bench.raw))
-        rec.event(INFO, f"run {rid}: {experiment.name} with {controller}, "
-                        f"{r_um.size} steps at Ts = {ts * 1e6:g} us, pacing {bench.pacing}; "
-                        f"{link_text}")
-        t_wall = time.perf_counter()
+                           writer_priority=max(prio - 1, 1) if prio else 0, on_error=on_error)
+        else:
+            # lockstep: chunks written inline too, so that a SIGKILL loses at most one chunk
+            rec = Recorder(path, start_unix_ns, ts_ns, chunk_steps=LOCKSTEP_CHUNK_STEPS,
+                           threaded=False, on_error=on_error)
         try:
-            rt_ctx: contextlib.AbstractContextManager[None] = (
-                pacing.realtime_sched(bench.realtime.priority, rec) if bench.pacing == "realtime"
-                else contextlib.nullcontext())
-            with the_box as bx, rt_ctx:
-                res = _loop(bx, bench, ctrl, r_um, sens, rec, sigs, progress)
-        except BoxError as exc:       # opening the box failed: nothing ran
-            res = _LoopOut(StopReason.BOX_UNREACHABLE, str(exc), 0, 0, 0, 0, 0)
-        wall = time.perf_counter() - t_wall
-        reason = res.reason
-        msg = MESSAGES[reason] + (f": {res.detail}" if res.detail else "")
-        rec.event(INFO if reason is StopReason.COMPLETED else ERROR,
-                  f"stop: {reason.text}: {msg}; {res.steps} steps "
-                  f"({res.ramp} ramping to {lim.safe_v:g} V), exit code {reason.exit_code}",
-                  k=max(res.steps - 1, 0))
-        rec.metadata("hil.result", {
-            "stop_reason": reason.text, "exit_code": str(reason.exit_code),
-            "steps": str(res.steps), "overruns": str(res.overruns),
-            "missing_samples": str(res.missing), "late_samples": str(res.late),
-            "ramp_steps": str(res.ramp), "message": msg,
-            **{key: str(v) for key, v in res.box_counters.items()},
-        })
+            with rec:
+                res = _session(rec, bench, ctrl, blocks, n, sens, sigs, progress, force, gate,
+                               meta, rid, experiment, controller, link_text,
+                               design.source, design.to_dict(), box)
+        except (LogError, OSError) as exc:
+            if rec.error is None and not isinstance(exc, OSError):
+                raise                 # the log file could not be created: nothing ran
+            if res is None:
+                res = _LoopOut(StopReason.RECORDING_FAILED, one_line(exc), 0, 0, 0, 0, 0)
+    wall = time.perf_counter() - t_wall
+    reason = res.reason
+    msg = MESSAGES[reason] + (f": {res.detail}" if res.detail else "")
+    unrecorded = 0
+    if rec.error is not None:
+        unrecorded = max(res.steps - rec.loop_written, 0)
+        msg = (f"{MESSAGES[StopReason.RECORDING_FAILED]}: {one_line(rec.error)}; "
+               f"{unrecorded} of {res.steps} steps not recorded; the run stopped with "
+               f"{reason.text}" + (f" ({res.detail})" if res.detail else ""))
+        reason = StopReason.RECORDING_FAILED
     return RunResult(path=path, stop_reason=reason.text, exit_code=reason.exit_code,
                      steps=res.steps, message=msg, run_id=rid, overruns=res.overruns,
                      missing_samples=res.missing, late_samples=res.late, ramp_steps=res.ramp,
-                     wall_s=wall, sim_s=res.steps * ts, recorder_backlog_max=rec.backlog_max)
+                     wall_s=wall, sim_s=res.steps * ts, recorder_backlog_max=rec.backlog_max,
+                     steps_unrecorded=unrecorded)
+
+
+def _session(rec: Recorder, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: int,
+             sens: float, sigs: pacing.Signals, progress: Callable[[float], None] | None,
+             force: bool, gate: Preflight, meta: dict[str, str], rid: str,
+             experiment: Experiment, controller: str, link_text: str, design_source: str,
+             design_dict: dict[str, Any], box: Any) -> _LoopOut:
+    """Inside the open log: the run's records, the gate, the box and the loop."""
+    ts = bench.ts_s
+    lim = bench.limits
+    rec.metadata("hil.run", meta)
+    rec.attachment("design.yaml", "application/yaml", _file_text(design_source, design_dict))
+    rec.attachment("bench.yaml", "application/yaml", _file_text(bench.source, bench.raw))
+    rec.event(INFO, f"run {rid}: {experiment.name} with {controller}, "
+                    f"{n} steps at Ts = {ts * 1e6:g} us, pacing {bench.pacing}; "
+                    f"{link_text}")
+    if not gate.ok and not force:
+        rec.event(ERROR, gate.text + " (--force runs it anyway)")
+        res = _LoopOut(StopReason.PREFLIGHT_REFUSED, "; ".join(gate.reasons), 0, 0, 0, 0, 0)
+    else:
+        rec.event(WARNING if not gate.ok else INFO,
+                  gate.text + (" -- going on (--force)" if not gate.ok else ""))
+        out: _LoopOut | None = None
+        try:
+            the_box = box if box is not None else open_box(bench)
+            rt_ctx: contextlib.AbstractContextManager[None] = (
+                pacing.realtime_sched(bench.realtime.priority, rec)
+                if bench.pacing == "realtime" else contextlib.nullcontext())
+            with the_box as bx, rt_ctx:
+                out = _loop(bx, bench, ctrl, blocks, n, sens, rec, sigs, progress)
+        except Exception as exc:       # opening the box (or closing it) failed
+            if out is not None:
+                rec.event(WARNING, f"closing the box: {one_line(exc)}")
+            elif isinstance(exc, BoxError):     # nothing ran
+                out = _LoopOut(StopReason.BOX_UNREACHABLE, str(exc), 0, 0, 0, 0, 0)
+            else:
+                out = _LoopOut(StopReason.INTERNAL_FAULT,
+                               f"opening the box: {one_line(exc)}", 0, 0, 0, 0, 0)
+        res = out
+    reason = res.reason
+    msg = MESSAGES[reason] + (f": {res.detail}" if res.detail else "")
+    rec.event(INFO if reason is StopReason.COMPLETED else ERROR,
+              f"stop: {reason.text}: {msg}; {res.steps} steps "
+              f"({res.ramp} ramping to {lim.safe_v:g} V), exit code {reason.exit_code}",
+              k=max(res.steps - 1, 0))
+    rec.metadata("hil.result", {
+        "stop_reason": reason.text, "exit_code": str(reason.exit_code),
+        "steps": str(res.steps), "overruns": str(res.overruns),
+        "missing_samples": str(res.missing), "late_samples": str(res.late),
+        "ramp_steps": str(res.ramp), "message": msg,
+        **{key: str(v) for key, v in res.box_counters.items()},
+    })
+    return res
 
 
 @dataclass
@@ -255,18 +346,57 @@ class _LoopOut:
     box_counters: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
-def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
+def _fault(exc: BaseException, k: int, ctrl: Controller, box: Any,
+           rec: Recorder) -> tuple[StopReason, str]:
+    """The stop reason and its one line for an exception raised at step ``k`` of the loop.
+
+    Where it came from is read off the traceback (nothing is spent on it per step): the
+    frame the loop called into is the controller's, the box's or the recorder's."""
+    if isinstance(exc, KeyboardInterrupt):
+        return StopReason.INTERRUPTED, f"at step {k}"
+    if isinstance(exc, BoxError):
+        return StopReason.BOX_ERROR, str(exc)
+    tb = exc.__traceback__
+    callee = tb.tb_next.tb_frame.f_code if tb is not None and tb.tb_next is not None else None
+
+    def codes(obj: Any, *names: str) -> set[Any]:
+        out = set()
+        for nm in names:
+            fn = getattr(type(obj), nm, None)
+            code = getattr(fn, "__code__", None)
+            if code is not None:
+                out.add(code)
+        return out
+
+    if callee is not None and callee in codes(ctrl, "step", "reset"):
+        return StopReason.CONTROL_FAULT, f"at step {k}: the controller raised {one_line(exc)}"
+    if isinstance(rec.error, BaseException) and exc is rec.error:
+        return StopReason.RECORDING_FAILED, f"at step {k}: {one_line(exc)}"
+    where = "the executive"
+    if callee is not None and callee in codes(box, "cycle", "health", "read", "write", "sync"):
+        where = "the box (driver or emulator)"
+    elif callee is not None and callee in codes(rec, "loop", "timing", "event"):
+        where = "the recorder"
+    return StopReason.INTERNAL_FAULT, f"at step {k}: {where} raised {one_line(exc)}"
+
+
+def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: int,
           sens: float, rec: Recorder, sigs: pacing.Signals,
           progress: Callable[[float], None] | None) -> _LoopOut:
     ts = bench.ts_s
     lim = bench.limits
     ts_ns = round(ts * 1e9)
     realtime = bench.pacing == "realtime"
-    timeout = box_config(bench).timeout_s     # validated by hil.loop.boxconfig, default there
-    r_um_list = r_um_arr.tolist()
-    r_v_list = (r_um_arr * sens).tolist()
+    bcfg = box_config(bench)           # validated by hil.loop.boxconfig, defaults there
+    timeout = bcfg.timeout_s
+    every = health_every(bcfg.heartbeat_timeout_s, ts)
+    phase = every // 2
+    late_window = max(math.ceil(timeout / ts), 1)   # a sample later than this is lost
+    pending: dict[int, int] = {}       # seq -> step of held steps still waiting for a sample
+    r_um_list: list[float] = []
+    r_v_list: list[float] = []
+    j = blen = 0
     inv_sens = 1.0 / sens
-    n = len(r_um_list)
     limiter = Limiter(lim, ts, lim.safe_v)
     guard = SampleGuard(lim)
     rt = bench.realtime
@@ -282,6 +412,7 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
     sleep_min, sleep_margin = pacing.SLEEP_MIN_NS, pacing.SLEEP_MARGIN_NS
     u = lim.safe_v
     y = 0.0
+    r_v = r_um = 0.0
     status = 0
     reason = StopReason.COMPLETED
     detail = ""
@@ -289,108 +420,116 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
     warned_over = False
     primed = False                # the controller is reset to the first good sample
     k = 0
+    t0 = 0
     with pacing.gc_paused():
-        t0 = mono() + pacing.LEAD_NS
-        while k < n:
-            if realtime:
-                deadline = t0 + k * ts_ns
-                rem = deadline - mono()
-                if rem > sleep_min:
-                    sleep((rem - sleep_margin) * 1e-9)
-                while mono() < deadline:
-                    pass
-                t_start = mono()
-                late_ns = t_start - deadline
-            flags = 0
-            r_v = r_v_list[k]
-            try:
-                s = cycle(k, u, timeout)
-            except BoxError as exc:
-                reason, detail = StopReason.BOX_ERROR, str(exc)
-                break
-            stop: StopReason | None = None
-            if s is None or s.seq != (k & 0xFFFF):
-                late = s is not None
-                flags = _F_LATE if late else _F_MISSING
-                if guard.missing_in_row == 0:
-                    rec.event(WARNING, f"step {k}: sample {'late' if late else 'missing'};"
-                                       " holding the last output", k=k)
-                stop = guard.missing(late)
-                u_pi = u_dpf = 0.0
-                # hold the last output: u unchanged, controller not stepped
-            else:
-                y = s.volts
-                status = s.status
-                stop = guard.sample(y, s.code, status, u)
-                if stop is StopReason.SENSOR_RANGE:
-                    flags |= _F_RANGE
-                if not primed:
-                    ctrl.reset(y)
-                    primed = True
-                u_pi, u_dpf, u_c, held = step(r_v, y)
-                if held:
-                    flags |= _F_HELD
-                if u_c != u_c or u_c in (math.inf, -math.inf):
-                    stop = StopReason.CONTROL_FAULT
-                else:
-                    u, f2 = limiter(u_c)
-                    flags |= f2
-            if realtime:
-                compute = mono() - t_start
-                if late_ns > ts_ns:
-                    overruns += 1
-                    over_row += 1
-                    flags |= _F_OVERRUN
-                    if not warned_over:
-                        rec.event(WARNING, f"step {k}: overrun, started {late_ns / 1e3:.0f} us"
-                                           " late", k=k)
-                        warned_over = True
-                    if stop_on_overrun and over_row >= max_over and stop is None:
-                        stop = StopReason.OVERRUNS
-                else:
-                    over_row = 0
-                rtiming(k, t_start - t0, compute, late_ns, overruns)
-            rloop(k, r_v, y, r_v - y, u_pi, u_dpf, u, r_um_list[k], y * inv_sens, flags,
-                  status)
-            k += 1
-            if stop is not None:
-                reason = stop
-                detail = f"at step {k - 1}"
-                break
-            if got_signal:
-                reason = got_signal[0]
-                detail = f"at step {k - 1}"
-                break
-            if k % HEALTH_EVERY == HEALTH_EVERY // 2:
-                if not box.health().alive:
-                    reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1}"
+        try:
+            t0 = mono() + pacing.LEAD_NS
+            while k < n:
+                if j == blen:                 # the next block of the reference
+                    blk = next(blocks)
+                    r_um_list = blk.tolist()
+                    r_v_list = (blk * sens).tolist()
+                    j, blen = 0, len(r_um_list)
+                if realtime:
+                    deadline = t0 + k * ts_ns
+                    rem = deadline - mono()
+                    if rem > sleep_min:
+                        sleep((rem - sleep_margin) * 1e-9)
+                    while mono() < deadline:
+                        pass
+                    t_start = mono()
+                    late_ns = t_start - deadline
+                flags = 0
+                r_v = r_v_list[j]
+                r_um = r_um_list[j]
+                j += 1
+                try:
+                    s = cycle(k, u, timeout)
+                except BoxError as exc:
+                    reason, detail = StopReason.BOX_ERROR, str(exc)
                     break
-                # on the same phase as the health check (k % PROGRESS_EVERY == 0 never is)
-                if progress is not None and k % PROGRESS_EVERY == HEALTH_EVERY // 2:
-                    progress(k / n)
+                stop: StopReason | None = None
+                if s is None or s.seq != (k & 0xFFFF):
+                    late = s is not None
+                    flags = _F_LATE if late else _F_MISSING
+                    if guard.missing_in_row == 0:
+                        rec.event(WARNING, f"step {k}: sample {'late' if late else 'missing'};"
+                                           " holding the last output", k=k)
+                    stop = guard.missing(late)
+                    if not late:
+                        pending[k & 0xFFFF] = k
+                        if len(pending) > late_window:
+                            del pending[next(iter(pending))]
+                    u_pi = u_dpf = 0.0
+                    # hold the last output: u unchanged, controller not stepped
+                else:
+                    y = s.volts
+                    status = s.status
+                    if s.late_seqs:           # samples of held steps that came late
+                        for q in s.late_seqs:
+                            kq = pending.pop(q, None)
+                            if kq is not None and k - kq <= late_window:
+                                guard.arrived_late()
+                    stop = guard.sample(y, s.code, status, u)
+                    if stop is StopReason.SENSOR_RANGE:
+                        flags |= _F_RANGE
+                    if not primed:
+                        ctrl.reset(y)
+                        primed = True
+                    u_pi, u_dpf, u_c, held = step(r_v, y)
+                    if held:
+                        flags |= _F_HELD
+                    if u_c != u_c or u_c in (math.inf, -math.inf):
+                        stop = StopReason.CONTROL_FAULT
+                        detail = f"non-finite command {u_c!r}"
+                    else:
+                        u, f2 = limiter(u_c)
+                        flags |= f2
+                if realtime:
+                    compute = mono() - t_start
+                    if late_ns > ts_ns:
+                        overruns += 1
+                        over_row += 1
+                        flags |= _F_OVERRUN
+                        if not warned_over:
+                            rec.event(WARNING, f"step {k}: overrun, started "
+                                               f"{late_ns / 1e3:.0f} us late", k=k)
+                            warned_over = True
+                        if stop_on_overrun and over_row >= max_over and stop is None:
+                            stop = StopReason.OVERRUNS
+                    else:
+                        over_row = 0
+                    rtiming(k, t_start - t0, compute, late_ns, overruns)
+                rloop(k, r_v, y, r_v - y, u_pi, u_dpf, u, r_um, y * inv_sens, flags, status)
+                k += 1
+                if stop is not None:
+                    reason = stop
+                    detail = f"at step {k - 1}" + (f": {detail}" if detail else "")
+                    break
+                if got_signal:
+                    reason = got_signal[0]
+                    detail = f"at step {k - 1}"
+                    break
+                if k % every == phase:
+                    if not box.health().alive:
+                        reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1}"
+                        break
+                    # on the same phase as the health check
+                    if progress is not None and k % PROGRESS_EVERY == phase:
+                        progress(k / n)
+            else:
+                # a run does not complete while its box is lost
+                if not box.health().alive:
+                    reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1} (the end)"
+        except BaseException as exc:   # whatever failed, the output still ramps
+            reason, detail = _fault(exc, k, ctrl, box, rec)
+            _quiet(rec.event, ERROR, f"{reason.text}: {detail}", k=max(k - 1, 0))
+            _quiet(rec.event, DEBUG, "".join(traceback.format_exception(exc)).rstrip(),
+                   k=max(k - 1, 0))
         # ---- every stop ramps the output to the safe value (sampled, recorded, paced)
-        ramp = stop_ramp(u, lim.safe_v, lim.ramp_v_per_s, ts)
-        n_ramp = 0
-        rtimeout = min(timeout, 0.002)
-        for u_r in ramp:
-            if realtime:
-                deadline = t0 + k * ts_ns
-                while mono() < deadline:
-                    pass
-            try:
-                s = cycle(k, u_r, rtimeout)
-            except BoxError:
-                s = None
-            if s is not None and s.seq == (k & 0xFFFF):
-                y, status = s.volts, s.status
-            r_v = r_v_list[min(k, n - 1)]
-            rloop(k, r_v, y, r_v - y, 0.0, 0.0, u_r, r_um_list[min(k, n - 1)], y * inv_sens,
-                  _F_RAMP, status)
-            u = u_r
-            k += 1
-            n_ramp += 1
+        k, n_ramp = _ramp(box, bench, rec, u, y, status, r_v, r_um, k, t0, sens)
     if progress is not None:
-        progress(1.0)
+        _quiet(progress, 1.0)
     try:
         h = box.health()
         counters = {"box_sent": h.sent, "box_received": h.received, "box_late": h.late,
@@ -399,3 +538,48 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
         counters = {"box_health_error": str(exc)}
     return _LoopOut(reason, detail, k, n_ramp, overruns, guard.missing_total,
                     guard.late_total, counters)
+
+
+def _quiet(fn: Callable[..., Any], *args: Any, **kw: Any) -> None:
+    """Call ``fn``; what it raises is not let past (the stop must go on)."""
+    with contextlib.suppress(Exception):
+        fn(*args, **kw)
+
+
+def _ramp(box: Any, bench: Bench, rec: Recorder, u: float, y: float, status: int,
+          r_v: float, r_um: float, k: int, t0: int, sens: float) -> tuple[int, int]:
+    """The stop ramp from ``u`` to the safe value, one step at a time, at most
+    ``limits.max_ramp_s``; sampled and recorded (flag ``RAMPING_TO_SAFE``). Nothing it
+    meets stops it: a box that raises or does not answer still gets every command (after
+    ``max_missing_in_row`` unanswered steps it is no longer waited for). Returns the next
+    step and the ramp's steps."""
+    lim = bench.limits
+    ts = bench.ts_s
+    ts_ns = round(ts * 1e9)
+    realtime = bench.pacing == "realtime"
+    ramp = stop_ramp(u, lim.safe_v, lim.ramp_v_per_s, ts, max_ramp_steps(lim, ts))
+    rtimeout = min(box_config(bench).timeout_s, 0.002)
+    n_ramp = unanswered = 0
+    recording = True
+    for u_r in ramp:
+        if realtime:
+            deadline = t0 + k * ts_ns
+            while time.monotonic_ns() < deadline:
+                pass
+        try:
+            s = box.cycle(k, u_r, rtimeout if unanswered < lim.max_missing_in_row else 0.0)
+        except Exception:
+            s = None
+        if s is not None and s.seq == (k & 0xFFFF):
+            y, status = s.volts, s.status
+            unanswered = 0
+        else:
+            unanswered += 1
+        if recording:
+            try:
+                rec.loop(k, r_v, y, r_v - y, 0.0, 0.0, u_r, r_um, y / sens, _F_RAMP, status)
+            except Exception:
+                recording = False
+        k += 1
+        n_ramp += 1
+    return k, n_ramp

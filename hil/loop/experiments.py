@@ -16,6 +16,7 @@ Names (paper section IV in brackets): ``bandwidth`` (white noise, Fig. 9),
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,6 +25,11 @@ import numpy as np
 from hil.errors import ConfigError
 from hil.loop import references as refs
 from hil.yamlio import check_number
+
+#: steps of reference generated at a time (0.5 s at 20 kHz, 80 kB)
+BLOCK_STEPS = 10_000
+#: longest noise period, samples (13 s at 20 kHz); longer noise repeats with this period
+NOISE_PERIOD_MAX = 1 << 18
 
 #: common keys and their defaults
 _COMMON: dict[str, Any] = {"offset_um": 20.0, "ramp_s": 0.02, "settle_s": 0.02}
@@ -84,32 +90,64 @@ class Experiment:
         return round(self.total_s / ts_s)
 
     def reference(self, ts_s: float, start_um: float = 0.0) -> np.ndarray:
-        """The whole reference in um, one sample per step, from ``start_um``."""
+        """The whole reference in um, one sample per step, from ``start_um`` (the blocks of
+        :meth:`reference_blocks` joined; for tests and short runs)."""
+        blocks = list(self.reference_blocks(ts_s, start_um))
+        return np.concatenate(blocks) if blocks else np.empty(0)
+
+    def reference_blocks(self, ts_s: float, start_um: float = 0.0,
+                         block: int = BLOCK_STEPS) -> Iterator[np.ndarray]:
+        """The reference in um, in consecutive blocks of ``block`` steps (the last shorter).
+
+        A run holds one block at a time, so its memory does not grow with its duration.
+        The values do not depend on ``block``. Bad parameters raise here, not at the
+        first block. Noise longer than :data:`NOISE_PERIOD_MAX` samples repeats with that
+        period (the brick-wall spectrum is exact over each period).
+        """
+        at = self._values(ts_s, start_um)
+        n = self.steps(ts_s)
+        return (at(a, min(a + block, n)) for a in range(0, n, block))
+
+    def _values(self, ts_s: float, start_um: float) -> Callable[[int, int], np.ndarray]:
+        """``at(a, b)``: the reference of steps ``a .. b-1``."""
         p = self.params
         n = self.steps(ts_s)
-        t = np.arange(n, dtype=np.float64) * ts_s
         off = float(p["offset_um"])
         n_ramp = round(float(p["ramp_s"]) / ts_s)
-        r = refs.preroll(n, start_um, off, n_ramp)
         kind = self.kind
+        i0 = round(self.t_start_s / ts_s)
+        t0 = self.t_start_s
         if kind == "triangle":
             t0 = float(p["ramp_s"]) + float(p["settle_s"])
             i0 = round(t0 / ts_s)
-            r[i0:] = refs.triangle(t[i0:] - t0, p["freq_hz"], p["pp_um"], off)
-        elif kind == "step":
-            r[t >= float(p["t_step_s"]) - 0.5 * ts_s] += float(p["step_um"])
-        else:
-            i0 = round(self.t_start_s / ts_s)
-            tw = t[i0:] - self.t_start_s
-            if kind == "noise":
-                r[i0:] = refs.noise(n - i0, ts_s, tuple(p["band_hz"]), p["rms_um"],
-                                    int(p["seed"]), off)
+        period: np.ndarray | None = None
+        if kind == "noise":
+            period = refs.noise(min(n - i0, NOISE_PERIOD_MAX), ts_s, tuple(p["band_hz"]),
+                                p["rms_um"], int(p["seed"]), off)
+
+        def at(a: int, b: int) -> np.ndarray:
+            idx = np.arange(a, b, dtype=np.int64)
+            t = np.arange(a, b, dtype=np.float64) * ts_s
+            r = refs.preroll_at(idx, start_um, off, n_ramp)
+            if kind == "step":
+                r[t >= float(p["t_step_s"]) - 0.5 * ts_s] += float(p["step_um"])
+                return r
+            w = idx >= i0
+            if kind == "hold" or not w.any():
+                return r
+            tw = t[w] - t0
+            if kind == "triangle":
+                r[w] = refs.triangle(tw, p["freq_hz"], p["pp_um"], off)
+            elif kind == "noise":
+                assert period is not None
+                r[w] = period[(idx[w] - i0) % period.size]
             elif kind == "sine":
-                r[i0:] = refs.sine(tw, p["freq_hz"], p["amp_um"], off)
+                r[w] = refs.sine(tw, p["freq_hz"], p["amp_um"], off)
             elif kind == "chirp":
-                r[i0:] = refs.chirp(tw, p["f0_hz"], p["f1_hz"], self.duration_s,
-                                    p["amp_um"], off)
-        return r
+                r[w] = refs.chirp(tw, p["f0_hz"], p["f1_hz"], self.duration_s, p["amp_um"], off)
+            return r
+
+        return at
 
 
 def _num(name: str, key: str, v: Any, positive: bool = False) -> float:

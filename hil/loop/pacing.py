@@ -3,7 +3,7 @@
 What the executive holds around a run's loop: :func:`realtime_sched`
 (SCHED_FIFO at the bench's ``realtime.priority``, a short interpreter switch
 interval, a 1 ns timer slack, all restored after), :func:`gc_paused` (no
-collection inside the loop) and :class:`Signals` (SIGINT/SIGTERM become a flag
+collection inside the loop) and :class:`Signals` (SIGINT/SIGTERM/SIGHUP become a flag
 the loop polls). The sleep-then-spin constants are the executive's pacing of
 step k to ``t0 + k*Ts``.
 """
@@ -101,7 +101,7 @@ def gc_paused() -> Iterator[None]:
 
 
 class Signals:
-    """SIGINT/SIGTERM -> a flag the loop polls (only where handlers can be set)."""
+    """SIGINT/SIGTERM/SIGHUP -> a flag the loop polls (only where handlers can be set)."""
 
     def __init__(self) -> None:
         self.got: list[StopReason] = []
@@ -110,7 +110,8 @@ class Signals:
     def __enter__(self) -> Signals:
         if threading.current_thread() is threading.main_thread():
             for sig, reason in ((signal.SIGINT, StopReason.INTERRUPTED),
-                                (signal.SIGTERM, StopReason.TERMINATED)):
+                                (signal.SIGTERM, StopReason.TERMINATED),
+                                (signal.SIGHUP, StopReason.HANGUP)):
                 self._old[sig] = signal.signal(sig, self._handler(reason))
         return self
 

@@ -1,4 +1,4 @@
-"""Reference generators: whole references computed up front, vectorised, deterministic.
+"""Reference generators: vectorised and deterministic, evaluated a block of steps at a time.
 
 Every generator takes the sample times ``t`` (s, a numpy array) and returns the
 reference in micrometres. Noise is generated from a seeded
@@ -72,4 +72,15 @@ def preroll(n: int, start_um: float, offset_um: float, n_ramp: int) -> Array:
     if m > 0:
         x = np.arange(m) / max(m, 1)
         out[:m] = start_um + (offset_um - start_um) * 0.5 * (1.0 - np.cos(np.pi * x))
+    return out
+
+
+def preroll_at(idx: NDArray[np.int64], start_um: float, offset_um: float,
+               n_ramp: int) -> Array:
+    """:func:`preroll` at the step indices ``idx`` (any block of steps)."""
+    out = np.full(idx.shape, float(offset_um))
+    m = idx < n_ramp
+    if m.any():
+        x = idx[m] / max(n_ramp, 1)
+        out[m] = start_um + (offset_um - start_um) * 0.5 * (1.0 - np.cos(np.pi * x))
     return out

@@ -10,12 +10,14 @@ Pure logic with no I/O; the executive calls it every step. What it enforces
 * missing or late samples: the last output is held; ``max_missing_in_row`` in a
   row stops the run;
 * heartbeat loss (the box's ``health().alive``), checked every few steps;
-* every stop ramps the output from where it is to ``safe_v`` at ``ramp_v_per_s``.
+* every stop ramps the output from where it is to ``safe_v`` at ``ramp_v_per_s``, in at
+  most ``max_ramp_s`` (:class:`Ramp`, one value at a time).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import Enum
 
@@ -44,7 +46,11 @@ class StopReason(Enum):
     OVERRUNS = ("overruns", 24)
     BOX_ERROR = ("box_error", 25)
     BOX_UNREACHABLE = ("box_unreachable", 3)  # the box could not be opened: nothing ran
-    CONTROL_FAULT = ("control_fault", 26)   # non-finite command
+    CONTROL_FAULT = ("control_fault", 26)   # non-finite command, or the controller raised
+    INTERNAL_FAULT = ("internal_fault", 27)  # anything else raised inside the loop
+    RECORDING_FAILED = ("recording_failed", 28)  # the log could not be written (disk full, I/O)
+    HANGUP = ("hangup", 129)                # SIGHUP (a dropped terminal or SSH session)
+    PREFLIGHT_REFUSED = ("preflight_refused", 4)  # the design is predicted unsafe: nothing ran
 
     @property
     def text(self) -> str:
@@ -68,7 +74,11 @@ MESSAGES: dict[StopReason, str] = {
     StopReason.OVERRUNS: "too many real-time overruns in a row",
     StopReason.BOX_ERROR: "the box failed",
     StopReason.BOX_UNREACHABLE: "the box could not be opened; nothing ran",
-    StopReason.CONTROL_FAULT: "the controller produced a non-finite command",
+    StopReason.CONTROL_FAULT: "the controller failed",
+    StopReason.INTERNAL_FAULT: "internal fault inside the loop",
+    StopReason.RECORDING_FAILED: "the log could not be written",
+    StopReason.HANGUP: "hung up (SIGHUP)",
+    StopReason.PREFLIGHT_REFUSED: "the pre-flight check refused the design; nothing ran",
 }
 
 
@@ -119,6 +129,12 @@ class SampleGuard:
             return StopReason.MISSING_SAMPLES
         return None
 
+    def arrived_late(self) -> None:
+        """The sample of an earlier held step came after all (within the timeout): that step
+        counts as late, not missing."""
+        self.missing_total -= 1
+        self.late_total += 1
+
     def sample(self, y: float, code: int, status: int, u: float) -> StopReason | None:
         """A good sample ``y`` (sensor V, ADC ``code``) with the box's ``status``."""
         self.missing_in_row = 0
@@ -135,10 +151,40 @@ class SampleGuard:
         return None
 
 
-def stop_ramp(u_from: float, safe_v: float, ramp_v_per_s: float, ts_s: float) -> list[float]:
-    """Commands, one per step, from ``u_from`` to ``safe_v`` at ``ramp_v_per_s``; ends at safe."""
-    du = ramp_v_per_s * ts_s
-    n = math.ceil(abs(safe_v - u_from) / du) if du > 0 else 0
-    out = [u_from + (safe_v - u_from) * (i + 1) / n for i in range(n)] if n else []
-    out.append(safe_v)
-    return out
+class Ramp:
+    """The stop ramp: commands, one per step, from ``u_from`` to ``safe_v``; ends at safe.
+
+    Computed one value at a time (never held as a list). At ``ramp_v_per_s``, but never
+    more than ``max_steps`` steps (then faster, so that the ramp is bounded in time).
+    """
+
+    def __init__(self, u_from: float, safe_v: float, ramp_v_per_s: float, ts_s: float,
+                 max_steps: int | None = None) -> None:
+        self.u_from = float(u_from)
+        self.safe_v = float(safe_v)
+        du = ramp_v_per_s * ts_s
+        span = abs(self.safe_v - self.u_from)
+        n = math.ceil(span / du) if du > 0 and math.isfinite(span / du) else 0
+        if max_steps is not None:
+            n = min(n, max(int(max_steps), 0))
+        self.n = n           #: steps before the last one (which is exactly ``safe_v``)
+
+    def __len__(self) -> int:
+        return self.n + 1
+
+    def __iter__(self) -> Iterator[float]:
+        a, b, n = self.u_from, self.safe_v, self.n
+        for i in range(n):
+            yield b + (a - b) * (n - 1 - i) / n     # exactly b at the end: never past it
+        yield b
+
+
+def max_ramp_steps(limits: Limits, ts_s: float) -> int:
+    """Most steps a stop ramp may take: ``limits.max_ramp_s`` at ``ts_s``."""
+    return max(math.ceil(limits.max_ramp_s / ts_s - 1e-9), 1)
+
+
+def stop_ramp(u_from: float, safe_v: float, ramp_v_per_s: float, ts_s: float,
+              max_steps: int | None = None) -> Ramp:
+    """The stop ramp from ``u_from`` to ``safe_v`` at ``ramp_v_per_s`` (see :class:`Ramp`)."""
+    return Ramp(u_from, safe_v, ramp_v_per_s, ts_s, max_steps)
