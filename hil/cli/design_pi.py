@@ -20,6 +20,8 @@ from hil.errors import ConfigError
 from hil.loop.bench import load_bench
 
 DEFAULT_BENCH = "benches/emulated.yaml"
+#: exit code of ``hil design check`` on a loop predicted unstable (``hil run`` refuses it: 4)
+UNSTABLE_EXIT = 4
 DEFAULT_LOADED = "designs/stage-loaded.yaml"
 #: the paper's gains (section III), the joint design's baseline
 PAPER_GAINS = {k: paper_values.GAINS["pi+dpf"][k] for k in ("g", "tau_s", "kp", "ki")}
@@ -141,6 +143,11 @@ def cmd_check(args: argparse.Namespace) -> int:
     else:
         print(f"{args.design} on {bench_path} (Ts = {timing.ts_s * 1e6:g} us)")
         _print_table(pred)
+    unstable = [side for side in ("continuous", "discrete") if not pred[side].get("stable")]
+    if unstable:            # exit 4, as `hil run`'s pre-flight gate refuses such a loop
+        print(f"hil design check: the {' and the '.join(unstable)} loop of {args.design} is "
+              f"predicted UNSTABLE on {bench_path} (exit 4)", file=sys.stderr)
+        return UNSTABLE_EXIT
     return 0
 
 
