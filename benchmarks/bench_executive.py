@@ -9,13 +9,20 @@ Printed, side by side in one run:
    (target >= 1.5x real time at 20 kHz);
 3. real-time runs at 20 kHz, the recorder variants alternating (writer thread with
    1000-message chunks / inline 100-message chunks, the default): share of overruns,
-   p50/p99/p99.9 lateness, compute time, the stalls by size (target <= 0.1 % overruns).
+   p50/p99/p99.9 lateness, compute time, the stalls by size (target <= 0.1 % overruns);
+4. memory: peak RSS of a lockstep run at 20 kHz of 60 s and 600 s, each in a process of
+   its own (``--memory-seconds``; target < 300 MB at 600 s, and no growth with duration);
+5. SIGKILL: a lockstep run killed at random steps (``tests/exec_kill.py``), the steps
+   lost against the documented bound (one log chunk, ``LOCKSTEP_CHUNK_STEPS``).
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import json
+import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -33,7 +40,7 @@ from hil.log.reader import read_run  # noqa: E402
 from hil.log.recorder import Recorder, read_messages  # noqa: E402
 from hil.loop import boxes  # noqa: E402
 from hil.loop.controllers import make_controller  # noqa: E402
-from hil.loop.executive import run  # noqa: E402
+from hil.loop.executive import LOCKSTEP_CHUNK_STEPS, run  # noqa: E402
 from hil.loop.experiments import make  # noqa: E402
 from hil.loop.pacing import SWITCH_INTERVAL_S  # noqa: E402
 
@@ -152,6 +159,56 @@ def realtime(tmp: Path, seconds: float, priority: int, label: str = "",
     return share, p99, p999
 
 
+def memory_child(seconds: float, experiment: str) -> None:
+    """In a process of its own: one lockstep run; prints its steps, wall time, peak RSS."""
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        b = bench(tmp, "mem")
+        params = {"duration_s": seconds} if experiment != "triangle" else {
+            "freq_hz": 10.0, "cycles": max(1, round(seconds * 10))}
+        exp = make(experiment, params)
+        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        res = run(b, paper_design(), exp, "pi+dpf", out=tmp / "mem.mcap")
+        size = res.path.stat().st_size
+    print(json.dumps({"steps": res.steps, "wall_s": res.wall_s, "exit_code": res.exit_code,
+                      "rss_before_mb": rss0 / 1024,
+                      "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "log_mb": size / 1e6}))
+
+
+def memory(durations: list[float], experiment: str) -> None:
+    print(f"memory: lockstep {experiment} at 20 kHz, each run in a process of its own:")
+    peaks = []
+    for sec in durations:
+        out = subprocess.run([sys.executable, __file__, "--memory-child", str(sec),
+                              "--experiment", experiment],
+                             capture_output=True, text=True, check=True)
+        d = json.loads(out.stdout.strip().splitlines()[-1])
+        peaks.append(d["peak_mb"])
+        print(f"  {sec:6g} s: {d['steps']} steps in {d['wall_s']:.0f} s wall, exit "
+              f"{d['exit_code']}, peak RSS {d['peak_mb']:.0f} MB (after imports and set-up "
+              f"{d['rss_before_mb']:.0f} MB), log {d['log_mb']:.0f} MB  [target < 300 MB]")
+    if len(peaks) > 1:
+        print(f"  peak {durations[-1]:g} s / {durations[0]:g} s = {peaks[-1] / peaks[0]:.2f} "
+              f"for {durations[-1] / durations[0]:g}x the steps  [target ~1: constant memory]")
+
+
+def sigkill(runs: int, seed: int = 1) -> None:
+    rng = np.random.default_rng(seed)
+    lost = []
+    with tempfile.TemporaryDirectory() as td:
+        for i in range(runs):
+            at = int(rng.integers(2_000, 40_000))
+            out = Path(td) / f"kill{i}.mcap"
+            p = subprocess.run([sys.executable, str(ROOT / "tests" / "exec_kill.py"), str(out),
+                                str(at), "3"], capture_output=True, text=True, check=False)
+            on_disk = sum(1 for t, _ in read_messages(out, "/loop"))
+            lost.append(at - 1 - on_disk)
+            assert p.returncode == -9, p.stderr
+    print(f"SIGKILL in lockstep at {runs} random steps: steps lost {lost}, max {max(lost)}  "
+          f"[documented: at most {LOCKSTEP_CHUNK_STEPS}]")
+
+
 def ts_us(ts_s: float) -> float:
     """Ts in us (an overrun is a step starting more than Ts late)."""
     return ts_s * 1e6
@@ -165,12 +222,24 @@ def main() -> None:
                     help="bench realtime.priority (SCHED_FIFO) of the main real-time run")
     ap.add_argument("--rounds", type=int, default=2,
                     help="real-time rounds of the recorder variants, alternating")
+    ap.add_argument("--memory-seconds", default="60,600",
+                    help="lockstep durations whose peak memory is measured ('' skips)")
+    ap.add_argument("--experiment", default="hold", help="experiment of the memory runs")
+    ap.add_argument("--kills", type=int, default=5, help="SIGKILLed runs (0 skips)")
+    ap.add_argument("--memory-child", type=float, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.memory_child is not None:
+        memory_child(a.memory_child, a.experiment)
+        return
     gc.collect()
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         parts(tmp)
         lockstep(tmp)
+        if a.memory_seconds:
+            memory([float(x) for x in a.memory_seconds.split(",")], a.experiment)
+        if a.kills:
+            sigkill(a.kills)
         if not a.skip_rt:
             # the recorder variants alternate, A B A B, on the shared machine
             got: dict[str, list[tuple[float, float, float]]] = {k: [] for k in RT_VARIANTS}
