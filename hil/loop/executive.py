@@ -62,7 +62,7 @@ from hil.loop.bench import Bench
 from hil.loop.boxconfig import box_config
 from hil.loop.boxes import open_box
 from hil.loop.controllers import Controller, make_controller
-from hil.loop.experiments import Experiment
+from hil.loop.experiments import BLOCK_STEPS, Experiment
 from hil.loop.preflight import Preflight, preflight
 from hil.loop.safety import (
     MESSAGES,
@@ -78,6 +78,8 @@ from hil.loop.safety import (
 HEALTH_EVERY = 2000
 #: lockstep log chunks, messages per channel: what a SIGKILL may lose at most
 LOCKSTEP_CHUNK_STEPS = 1000
+#: real time: reference block, steps (one block is made in a step's slack)
+REALTIME_BLOCK_STEPS = 100
 #: progress reported every this many steps
 PROGRESS_EVERY = 10_000
 
@@ -212,7 +214,9 @@ def run(
     used_seed = seed if seed is not None else (bench.emulator or {}).get("seed", "")
     sens = design.plant.sensor_v_per_um
     start_um = lim.safe_v * float(design.plant.dc_gain()) / sens
-    blocks = experiment.reference_blocks(ts, start_um)
+    # real time: small blocks, each made in one step's slack (~10 us); lockstep: 1000
+    blocks = experiment.reference_blocks(
+        ts, start_um, REALTIME_BLOCK_STEPS if bench.pacing == "realtime" else BLOCK_STEPS)
     n = experiment.steps(ts)
     now = _dt.datetime.now(_dt.UTC)
     logs_dir = Path(logs_dir)

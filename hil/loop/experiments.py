@@ -26,8 +26,9 @@ from hil.errors import ConfigError
 from hil.loop import references as refs
 from hil.yamlio import check_number
 
-#: steps of reference generated at a time (0.5 s at 20 kHz, 80 kB)
-BLOCK_STEPS = 10_000
+#: steps of reference generated at a time (50 ms at 20 kHz; ~40 us of numpy a block, where
+#: 10,000 cost 0.3-6 ms)
+BLOCK_STEPS = 1000
 #: longest noise period, samples (13 s at 20 kHz); longer noise repeats with this period
 NOISE_PERIOD_MAX = 1 << 18
 
