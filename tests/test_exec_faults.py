@@ -281,3 +281,23 @@ def test_a_full_disk_prints_the_json_result(tmp_path: Path, monkeypatch: pytest.
     d = json.loads(out)
     assert d["stop_reason"] == "recording_failed" and d["exit_code"] == 28
     assert d["steps_unrecorded"] > 0 and d["steps"] > d["steps_unrecorded"]
+
+
+def test_a_summary_that_cannot_be_written_is_not_exit_0(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    class NoRoomForTheSummary(FullDisk):
+        def write(self, data: Any) -> int:     # the last write ends with the closing magic
+            if bytes(data).endswith(recorder_mod.MAGIC):
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return int(self.f.write(data))
+
+    real_open = open
+    monkeypatch.setattr(recorder_mod, "open", lambda p, m="r", *a, **kw: (
+        NoRoomForTheSummary(real_open(p, m, *a, **kw), 0) if "x" in m
+        else real_open(p, m, *a, **kw)), raising=False)
+    res = ex.run(bench(tmp_path), paper_design(), make("hold", {"duration_s": 0.05}), "pi+dpf",
+                 out=tmp_path / "b.mcap")
+    assert (res.stop_reason, res.exit_code) == ("recording_failed", 28)
+    assert res.steps > 1800 and res.steps_unrecorded == 0
+    assert "No space left on device" in res.message and "completed" in res.message
+    assert len(list(read_messages(res.path, "/loop"))) == res.steps   # every chunk is there

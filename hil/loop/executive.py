@@ -258,23 +258,28 @@ def run(
             # lockstep: chunks written inline too, so that a SIGKILL loses at most one chunk
             rec = Recorder(path, start_unix_ns, ts_ns, chunk_steps=LOCKSTEP_CHUNK_STEPS,
                            threaded=False, on_error=on_error)
+        failure: BaseException | None = None
         try:
             with rec:
                 res = _session(rec, bench, ctrl, blocks, n, sens, sigs, progress, force, gate,
                                meta, rid, experiment, controller, link_text,
                                design.source, design.to_dict(), box)
-        except (LogError, OSError) as exc:
-            if rec.error is None and not isinstance(exc, OSError):
+        except LogError:
+            if rec.error is None:
                 raise                 # the log file could not be created: nothing ran
-            if res is None:
-                res = _LoopOut(StopReason.RECORDING_FAILED, one_line(exc), 0, 0, 0, 0, 0)
+        except OSError as exc:        # writing the file's head or its summary failed
+            failure = exc
+        failure = rec.error or failure
+    if res is None:
+        assert failure is not None
+        res = _LoopOut(StopReason.RECORDING_FAILED, "", 0, 0, 0, 0, 0)
     wall = time.perf_counter() - t_wall
     reason = res.reason
     msg = MESSAGES[reason] + (f": {res.detail}" if res.detail else "")
     unrecorded = 0
-    if rec.error is not None:
+    if failure is not None:
         unrecorded = max(res.steps - rec.loop_written, 0)
-        msg = (f"{MESSAGES[StopReason.RECORDING_FAILED]}: {one_line(rec.error)}; "
+        msg = (f"{MESSAGES[StopReason.RECORDING_FAILED]}: {one_line(failure)}; "
                f"{unrecorded} of {res.steps} steps not recorded; the run stopped with "
                f"{reason.text}" + (f" ({res.detail})" if res.detail else ""))
         reason = StopReason.RECORDING_FAILED
@@ -374,8 +379,6 @@ def _fault(exc: BaseException, k: int, ctrl: Controller, box: Any,
 
     if callee is not None and callee in codes(ctrl, "step", "reset"):
         return StopReason.CONTROL_FAULT, f"at step {k}: the controller raised {one_line(exc)}"
-    if isinstance(rec.error, BaseException) and exc is rec.error:
-        return StopReason.RECORDING_FAILED, f"at step {k}: {one_line(exc)}"
     where = "the executive"
     if callee is not None and callee in codes(box, "cycle", "health", "read", "write", "sync"):
         where = "the box (driver or emulator)"
