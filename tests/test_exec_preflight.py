@@ -118,3 +118,13 @@ def test_command_line_exit_4(tmp_path: Path, capsys: pytest.CaptureFixture[str],
     paper_design(tmp_path)
     assert hil_main(["design", "check", "--design", str(tmp_path / "pi-dpf.yaml"),
                      "--bench", str(bf)]) == 0
+
+
+def test_a_delay_too_long_to_predict_is_refused_quickly(tmp_path: Path) -> None:
+    from hil.design.designfile import Design
+    from hil.design.plant import load_plant
+
+    d = Design(load_plant(ROOT / "designs/stage-paper.yaml"),
+               {"pi": {"kp": 0.3, "ki": 2800.0}, "dpf": {"tau_s": 10.0, "g": 0.3292}})
+    gate = preflight(bench(tmp_path), d, "pi+dpf")        # 200,000 samples: not predicted
+    assert not gate.ok and not gate.checked and "200000 samples" in gate.text

@@ -7,7 +7,9 @@ prediction (:func:`hil.design.predict_dt.predict_discrete`) at this bench's
 the numbers ``hil design check --bench`` prints in its ``discrete`` column. A
 loop predicted unstable, or with a gain margin below ``limits.min_gm_db`` or a
 phase margin below ``limits.min_pm_deg``, is refused (exit 4) unless ``--force``.
-The open loop closes no loop and is not checked.
+The open loop closes no loop and is not checked. A DPF delay longer than
+:data:`MAX_DELAY_SAMPLES` samples is not predicted (its state space would take
+minutes): refused as unchecked, unless forced.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ from typing import Any
 from hil.design.designfile import Design
 from hil.design.predict_dt import predict_discrete
 from hil.loop.bench import Bench
+
+#: longest DPF delay, in samples, the gate predicts (256 samples: ~1 s; 500: ~10 s)
+MAX_DELAY_SAMPLES = 256
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,12 @@ def preflight(bench: Bench, design: Design, controller: str) -> Preflight:
         return Preflight(True, False, "pre-flight: open loop, no feedback loop to check")
     g, tau = (design.g, design.tau_s) if controller == "pi+dpf" else (0.0, 0.0)
     timing = bench.timing()
+    delay = tau / timing.ts_s
+    if not delay <= MAX_DELAY_SAMPLES:
+        why = (f"the DPF delay tau_s / Ts = {delay:.0f} samples is longer than the "
+               f"{MAX_DELAY_SAMPLES} the gate predicts")
+        return Preflight(False, False, f"pre-flight: {controller}: not checked: {why} -- "
+                         "REFUSED", (why,))
     pred = predict_discrete(design.plant, g, tau, design.kp, design.ki, timing)
     lim = bench.limits
     gm, pm = _num(pred.get("gm_db")), _num(pred.get("pm_deg"))
