@@ -261,9 +261,16 @@ def run(
         failure: BaseException | None = None
         try:
             with rec:
+                rec.metadata("hil.run", meta)
+                rec.attachment("design.yaml", "application/yaml",
+                               _file_text(design.source, design.to_dict()))
+                rec.attachment("bench.yaml", "application/yaml",
+                               _file_text(bench.source, bench.raw))
+                rec.event(INFO, f"run {rid}: {experiment.name} with {controller}, "
+                                f"{n} steps at Ts = {ts * 1e6:g} us, pacing {bench.pacing}; "
+                                f"{link_text}")
                 res = _session(rec, bench, ctrl, blocks, n, sens, sigs, progress, force, gate,
-                               meta, rid, experiment, controller, link_text,
-                               design.source, design.to_dict(), box)
+                               box)
         except LogError:
             if rec.error is None:
                 raise                 # the log file could not be created: nothing ran
@@ -292,18 +299,9 @@ def run(
 
 def _session(rec: Recorder, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: int,
              sens: float, sigs: pacing.Signals, progress: Callable[[float], None] | None,
-             force: bool, gate: Preflight, meta: dict[str, str], rid: str,
-             experiment: Experiment, controller: str, link_text: str, design_source: str,
-             design_dict: dict[str, Any], box: Any) -> _LoopOut:
-    """Inside the open log: the run's records, the gate, the box and the loop."""
-    ts = bench.ts_s
+             force: bool, gate: Preflight, box: Any) -> _LoopOut:
+    """Inside the open log: the gate, the box and the loop, and the result records."""
     lim = bench.limits
-    rec.metadata("hil.run", meta)
-    rec.attachment("design.yaml", "application/yaml", _file_text(design_source, design_dict))
-    rec.attachment("bench.yaml", "application/yaml", _file_text(bench.source, bench.raw))
-    rec.event(INFO, f"run {rid}: {experiment.name} with {controller}, "
-                    f"{n} steps at Ts = {ts * 1e6:g} us, pacing {bench.pacing}; "
-                    f"{link_text}")
     if not gate.ok and not force:
         rec.event(ERROR, gate.text + " (--force runs it anyway)")
         res = _LoopOut(StopReason.PREFLIGHT_REFUSED, "; ".join(gate.reasons), 0, 0, 0, 0, 0)
