@@ -57,21 +57,14 @@ from hil.design.designfile import Design
 from hil.errors import LogError
 from hil.log.recorder import DEBUG, ERROR, INFO, WARNING, Recorder
 from hil.log.schema import LoopFlags
-from hil.loop import pacing
+from hil.loop import pacing, stops
 from hil.loop.bench import Bench
 from hil.loop.boxconfig import box_config
 from hil.loop.boxes import open_box
 from hil.loop.controllers import Controller, make_controller
 from hil.loop.experiments import BLOCK_STEPS, Experiment
 from hil.loop.preflight import Preflight, preflight
-from hil.loop.safety import (
-    MESSAGES,
-    Limiter,
-    SampleGuard,
-    StopReason,
-    max_ramp_steps,
-    stop_ramp,
-)
+from hil.loop.safety import MESSAGES, Limiter, SampleGuard, StopReason
 
 #: heartbeat checked at most every this many steps (100 ms at 20 kHz; off the chunk
 #: boundary), more often when the heartbeat timeout is shorter (see :func:`health_every`)
@@ -87,7 +80,6 @@ _F_MISSING = int(LoopFlags.SAMPLE_MISSING)
 _F_LATE = int(LoopFlags.SAMPLE_LATE)
 _F_HELD = int(LoopFlags.INTEGRATOR_HELD)
 _F_OVERRUN = int(LoopFlags.OVERRUN)
-_F_RAMP = int(LoopFlags.RAMPING_TO_SAFE)
 _F_RANGE = int(LoopFlags.SENSOR_RANGE)
 
 
@@ -143,13 +135,6 @@ def health_every(heartbeat_timeout_s: float, ts_s: float) -> int:
     heartbeat timeout in steps (a loss is seen within 1.5 timeouts)."""
     half = max(int(heartbeat_timeout_s / ts_s) // 2, 1)
     return max(d for d in range(1, HEALTH_EVERY + 1) if HEALTH_EVERY % d == 0 and d <= half)
-
-
-def one_line(exc: BaseException) -> str:
-    """``Type: first line of the message`` (at most 300 characters)."""
-    text = str(exc).strip().splitlines()
-    line = f"{type(exc).__name__}: {text[0]}" if text and text[0] else type(exc).__name__
-    return line if len(line) <= 300 else line[:297] + "..."
 
 
 def run_id_for(experiment: str, controller: str, logs: Path, now: _dt.datetime) -> str:
@@ -286,7 +271,7 @@ def run(
     unrecorded = 0
     if failure is not None:
         unrecorded = max(res.steps - rec.loop_written, 0)
-        msg = (f"{MESSAGES[StopReason.RECORDING_FAILED]}: {one_line(failure)}; "
+        msg = (f"{MESSAGES[StopReason.RECORDING_FAILED]}: {stops.one_line(failure)}; "
                f"{unrecorded} of {res.steps} steps not recorded; the run stopped with "
                f"{reason.text}" + (f" ({res.detail})" if res.detail else ""))
         reason = StopReason.RECORDING_FAILED
@@ -318,12 +303,12 @@ def _session(rec: Recorder, bench: Bench, ctrl: Controller, blocks: Iterator[Any
                 out = _loop(bx, bench, ctrl, blocks, n, sens, rec, sigs, progress)
         except Exception as exc:       # opening the box (or closing it) failed
             if out is not None:
-                rec.event(WARNING, f"closing the box: {one_line(exc)}")
+                rec.event(WARNING, f"closing the box: {stops.one_line(exc)}")
             elif isinstance(exc, BoxError):     # nothing ran
                 out = _LoopOut(StopReason.BOX_UNREACHABLE, str(exc), 0, 0, 0, 0, 0)
             else:
                 out = _LoopOut(StopReason.INTERNAL_FAULT,
-                               f"opening the box: {one_line(exc)}", 0, 0, 0, 0, 0)
+                               f"opening the box: {stops.one_line(exc)}", 0, 0, 0, 0, 0)
         res = out
     reason = res.reason
     msg = MESSAGES[reason] + (f": {res.detail}" if res.detail else "")
@@ -351,38 +336,6 @@ class _LoopOut:
     missing: int
     late: int
     box_counters: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-
-def _fault(exc: BaseException, k: int, ctrl: Controller, box: Any,
-           rec: Recorder) -> tuple[StopReason, str]:
-    """The stop reason and its one line for an exception raised at step ``k`` of the loop.
-
-    Where it came from is read off the traceback (nothing is spent on it per step): the
-    frame the loop called into is the controller's, the box's or the recorder's."""
-    if isinstance(exc, KeyboardInterrupt):
-        return StopReason.INTERRUPTED, f"at step {k}"
-    if isinstance(exc, BoxError):
-        return StopReason.BOX_ERROR, str(exc)
-    tb = exc.__traceback__
-    callee = tb.tb_next.tb_frame.f_code if tb is not None and tb.tb_next is not None else None
-
-    def codes(obj: Any, *names: str) -> set[Any]:
-        out = set()
-        for nm in names:
-            fn = getattr(type(obj), nm, None)
-            code = getattr(fn, "__code__", None)
-            if code is not None:
-                out.add(code)
-        return out
-
-    if callee is not None and callee in codes(ctrl, "step", "reset"):
-        return StopReason.CONTROL_FAULT, f"at step {k}: the controller raised {one_line(exc)}"
-    where = "the executive"
-    if callee is not None and callee in codes(box, "cycle", "health", "read", "write", "sync"):
-        where = "the box (driver or emulator)"
-    elif callee is not None and callee in codes(rec, "loop", "timing", "event"):
-        where = "the recorder"
-    return StopReason.INTERNAL_FAULT, f"at step {k}: {where} raised {one_line(exc)}"
 
 
 def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: int,
@@ -527,14 +480,14 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
                 if not box.health().alive:
                     reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1} (the end)"
         except BaseException as exc:   # whatever failed, the output still ramps
-            reason, detail = _fault(exc, k, ctrl, box, rec)
-            _quiet(rec.event, ERROR, f"{reason.text}: {detail}", k=max(k - 1, 0))
-            _quiet(rec.event, DEBUG, "".join(traceback.format_exception(exc)).rstrip(),
+            reason, detail = stops.classify(exc, k, ctrl, box, rec)
+            stops.quiet(rec.event, ERROR, f"{reason.text}: {detail}", k=max(k - 1, 0))
+            stops.quiet(rec.event, DEBUG, "".join(traceback.format_exception(exc)).rstrip(),
                    k=max(k - 1, 0))
         # ---- every stop ramps the output to the safe value (sampled, recorded, paced)
-        k, n_ramp = _ramp(box, bench, rec, u, y, status, r_v, r_um, k, t0, sens)
+        k, n_ramp = stops.ramp_to_safe(box, bench, rec, u, y, status, r_v, r_um, k, t0, sens)
     if progress is not None:
-        _quiet(progress, 1.0)
+        stops.quiet(progress, 1.0)
     try:
         h = box.health()
         counters = {"box_sent": h.sent, "box_received": h.received, "box_late": h.late,
@@ -543,48 +496,3 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
         counters = {"box_health_error": str(exc)}
     return _LoopOut(reason, detail, k, n_ramp, overruns, guard.missing_total,
                     guard.late_total, counters)
-
-
-def _quiet(fn: Callable[..., Any], *args: Any, **kw: Any) -> None:
-    """Call ``fn``; what it raises is not let past (the stop must go on)."""
-    with contextlib.suppress(Exception):
-        fn(*args, **kw)
-
-
-def _ramp(box: Any, bench: Bench, rec: Recorder, u: float, y: float, status: int,
-          r_v: float, r_um: float, k: int, t0: int, sens: float) -> tuple[int, int]:
-    """The stop ramp from ``u`` to the safe value, one step at a time, at most
-    ``limits.max_ramp_s``; sampled and recorded (flag ``RAMPING_TO_SAFE``). Nothing it
-    meets stops it: a box that raises or does not answer still gets every command (after
-    ``max_missing_in_row`` unanswered steps it is no longer waited for). Returns the next
-    step and the ramp's steps."""
-    lim = bench.limits
-    ts = bench.ts_s
-    ts_ns = round(ts * 1e9)
-    realtime = bench.pacing == "realtime"
-    ramp = stop_ramp(u, lim.safe_v, lim.ramp_v_per_s, ts, max_ramp_steps(lim, ts))
-    rtimeout = min(box_config(bench).timeout_s, 0.002)
-    n_ramp = unanswered = 0
-    recording = True
-    for u_r in ramp:
-        if realtime:
-            deadline = t0 + k * ts_ns
-            while time.monotonic_ns() < deadline:
-                pass
-        try:
-            s = box.cycle(k, u_r, rtimeout if unanswered < lim.max_missing_in_row else 0.0)
-        except Exception:
-            s = None
-        if s is not None and s.seq == (k & 0xFFFF):
-            y, status = s.volts, s.status
-            unanswered = 0
-        else:
-            unanswered += 1
-        if recording:
-            try:
-                rec.loop(k, r_v, y, r_v - y, 0.0, 0.0, u_r, r_um, y / sens, _F_RAMP, status)
-            except Exception:
-                recording = False
-        k += 1
-        n_ramp += 1
-    return k, n_ramp
