@@ -267,5 +267,6 @@ def test_a_handful_through_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture
             refused += 1
             assert err.count("\n") == 1 and err.startswith("hil: error: ") and str(f) in err
         else:
-            assert rc in (0, 1) and mutation not in ALWAYS_BAD, (rc, err, mutation)
+            # 4: design check on a loop predicted unstable (the paper's gains at 400 us)
+            assert rc in (0, 1, 4) and mutation not in ALWAYS_BAD, (rc, err, mutation)
     assert refused >= 4
