@@ -181,21 +181,39 @@ def test_help_says_defaults_and_units(capsys: pytest.CaptureFixture[str]) -> Non
     assert "--freq-hz 10 --pp-um 10 --cycles 2" in text
 
 
+def _readme_exit_table() -> dict[str, str]:
+    """README's exit-code table: ``| code | meaning |`` rows, code cell -> meaning."""
+    text = (ROOT / "README.md").read_text()
+    head = text.index("| code | meaning |")
+    rows: dict[str, str] = {}
+    for line in text[head:].splitlines()[2:]:
+        if not line.startswith("|"):
+            break
+        code, meaning = (c.strip() for c in line.strip("|").split("|", 1))
+        rows[code] = meaning
+    return rows
+
+
 def test_the_readme_exit_codes_are_the_codes() -> None:
-    """README: '20-26 a safety stop (missing samples, heartbeat lost, sensor range, sensor
-    frozen, overruns, box error, control fault); 130/143 SIGINT/SIGTERM' -- the same
-    numbers, in the same order, as StopReason; 2 and 3 as the error classes say."""
+    """README's exit-code table: '20-26 | a safety stop: missing samples, heartbeat lost, ...,
+    control fault (...)' -- the same names, in the same order, as StopReason; every other
+    stop reason's code has its own row; 2 and 3 as the error classes say."""
     from drivers.errors import BoxError, DriverConfigError, LinkError
     from hil.errors import BenchError, ConfigError, LogError
     from hil.loop.safety import StopReason
 
-    text = " ".join((ROOT / "README.md").read_text().split())
-    m = re.search(r"20-26 a safety stop \(([^)]*)\); 130/143 SIGINT/SIGTERM", text)
-    assert m, "README's exit code paragraph changed"
+    rows = _readme_exit_table()
+    m = re.match(r"a safety stop: ([^(]*)", rows["20-26"])
+    assert m, "README's 20-26 row changed"
     names = [s.strip().replace(" ", "_") for s in m.group(1).split(",")]
     by_code = {r.exit_code: r.text for r in StopReason}
     assert [by_code[c] for c in range(20, 27)] == names
-    assert (by_code[130], by_code[143], by_code[3]) == ("interrupted", "terminated",
-                                                        "box_unreachable")
+    listed = {int(c) for cell in rows for c in re.findall(r"\d+", cell)}
+    listed |= set(range(20, 27))
+    assert {r.exit_code for r in StopReason} <= listed
+    assert rows["129/130/143"] == "SIGHUP/SIGINT/SIGTERM"
+    assert (by_code[129], by_code[130], by_code[143], by_code[3], by_code[4]) == (
+        "hangup", "interrupted", "terminated", "box_unreachable", "preflight_refused")
+    assert by_code[27] == "internal_fault" and by_code[28] == "recording_failed"
     assert {e.exit_code for e in (ConfigError, BenchError, LogError, DriverConfigError)} == {2}
     assert BoxError.exit_code == LinkError.exit_code == 3

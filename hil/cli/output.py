@@ -13,6 +13,7 @@ for a run that stopped early.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sys
@@ -94,10 +95,11 @@ class Progress:
             return
         self.last = now
         self.shown = True
-        if self.tty:
-            print("\r" + self._line(frac), end="", file=self.stream, flush=True)
-        else:
-            print(self._line(frac), file=self.stream, flush=True)
+        with contextlib.suppress(OSError):     # a terminal that is gone (SIGHUP)
+            if self.tty:
+                print("\r" + self._line(frac), end="", file=self.stream, flush=True)
+            else:
+                print(self._line(frac), file=self.stream, flush=True)
 
     def finish(self, frac: float, note: str = "") -> None:
         """The last line: how far the run got (``frac`` of its planned steps)."""

@@ -158,7 +158,11 @@ def settings(priority: int) -> list[dict[str, Any]]:
 def _executive_round(bench: Bench, design: Design, seconds: float, folder: Path,
                      index: int) -> np.ndarray:
     exp = experiments.make("hold", {"duration_s": seconds, "ramp_s": 0.0, "settle_s": 0.0})
-    res = run(bench, design, exp, "pi+dpf", out=folder / f"executive-{index}.mcap")
+    # the far end is always the in-process emulator (checked above): the pre-flight gate,
+    # which guards a real stage, is overridden so that any Ts can be timed (a design
+    # predicted unstable at this Ts is recorded as a warning in the round's log)
+    res = run(bench, design, exp, "pi+dpf", out=folder / f"executive-{index}.mcap",
+              force=True)
     if res.exit_code not in (0, 24):
         raise ConfigError(f"latency: the executive's round {index} stopped: "
                           f"{res.stop_reason}: {res.message} (exit {res.exit_code})")
