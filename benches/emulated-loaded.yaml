@@ -23,6 +23,7 @@ emulator:                   # the stage's physics (drivers/emulator, docs/emulat
   plant: ../designs/stage-loaded.yaml
   seed: 1                   # sensor noise (and default fault) seed
   ideal: false              # true: every nonlinearity and the noise off
+  truth_rate_hz: 20000.0    # the truth grid of /stage (never coarser than ts_s)
   hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
     enabled: true
     model: bouc-wen         # bouc-wen | prandtl-ishlinskii
@@ -56,3 +57,7 @@ realtime:
   overrun_policy: warn
   max_overruns_in_row: 10
 dpf_interp_order: 1
+loop:
+  # the paper's dSPACE board writes the DAC in the step it samples: no computation delay
+  # (a bench whose sample comes back over a link has 1, the default)
+  compute_delay_samples: 0

@@ -61,3 +61,5 @@ realtime:
   overrun_policy: warn
   max_overruns_in_row: 10
 dpf_interp_order: 1
+loop:
+  compute_delay_samples: 1  # the sample comes back over the link: u_k at SYNC k+1

@@ -28,13 +28,13 @@ dpf:
 pi: {kp: 0.7190047231481458, ki: 2575.659249906675, gm_db_min: 6.0, pm_deg_min: 60.0, chosen_by: joint,
   model: discrete, peak_db_max: 1.0}
 predictions:
-  continuous: {bandwidth_hz: 664.2937765441122, peak_db: 0.3272993408215026, gm_db: 6.072226718615806,
-    pm_deg: 79.2467933680735, rise_s: 0.00036831782718769416, settling_s: 0.0023776317084720803, overshoot_pct: 0.7039144861376467,
-    stable: true, spectral_abscissa: -1071.9690927463903}
-  discrete: {bandwidth_hz: 1520.5285400719943, peak_db: -2.502223609605528e-07, gm_db: 7.455008796886292,
-    pm_deg: 68.82102808886867, rise_s: 0.0003215918859338123, settling_s: 0.001902187841865666, overshoot_pct: 0.2365604256833409,
-    stable: true, spectral_abscissa: -1387.1912907422054}
-  bench: {file: benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0}
+  continuous: {bandwidth_hz: 664.2937765441122, peak_db: 0.3272993408215026, gm_db: 6.072226718615806, pm_deg: 79.2467933680735,
+    rise_s: 0.00036831782718769416, settling_s: 0.0023776317084720803, overshoot_pct: 0.7039144861376467, stable: true,
+    spectral_abscissa: -1071.9690927463894}
+  discrete: {bandwidth_hz: 1597.1482731886645, peak_db: -3.40644440234489e-07, gm_db: 6.592843407678302, pm_deg: 75.79564203290751,
+    rise_s: 0.00034757788028467464, settling_s: 0.0023796801215747554, overshoot_pct: 0.5184575067631592, stable: true,
+    spectral_abscissa: -1156.0187030063876}
+  bench: {file: benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0, compute_delay_samples: 0}
 joint:
   bandwidth_hz: 1374.738766178768
   active_constraints: [passband ripple 0.99 dB on stage-paper, GM 6.05 dB on stage-loaded, passband ripple

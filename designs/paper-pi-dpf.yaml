@@ -32,10 +32,10 @@ pi:
   pm_deg: 63.955654735745554
   region: {w_c_hz: 1439.9379381158806, gm_w_c_hz: 1439.9379381158806, pm_w_c_hz: 1029.7292570325644}
 predictions:
-  continuous: {bandwidth_hz: 720.570911974162, peak_db: -4.038365450638893e-07, gm_db: 9.52277424999704,
-    pm_deg: 63.955654735745554, rise_s: 0.0004512141704591758, settling_s: 0.0009105177746781485, overshoot_pct: 1.2816090179663453,
-    stable: true, spectral_abscissa: -3203.1788071757155}
-  discrete: {bandwidth_hz: 765.6860943568548, peak_db: 1.0798077160936645, gm_db: 8.16356652862275, pm_deg: 53.98682016582265,
-    rise_s: 0.0004202866269965756, settling_s: 0.00230446924335869, overshoot_pct: 14.756728695699127,
-    stable: true, spectral_abscissa: -1800.3209356766088}
-  bench: {file: benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0}
+  continuous: {bandwidth_hz: 720.570911974162, peak_db: -4.038365450638893e-07, gm_db: 9.52277424999704, pm_deg: 63.955654735745554,
+    rise_s: 0.0004512141704591758, settling_s: 0.0009105177746781485, overshoot_pct: 1.2816090179663453, stable: true,
+    spectral_abscissa: -3203.1788071757155}
+  discrete: {bandwidth_hz: 757.2832645141627, peak_db: 0.005498391227395051, gm_db: 9.349340190655196, pm_deg: 60.6598229209406,
+    rise_s: 0.0004395960192473245, settling_s: 0.0014748042989842056, overshoot_pct: 4.657045877644417, stable: true,
+    spectral_abscissa: -2904.8824186911584}
+  bench: {file: benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0, compute_delay_samples: 0}

@@ -24,10 +24,10 @@ pi:
   pm_deg: 79.02844576433742
   region: {w_c_hz: 1497.9067913464596, gm_w_c_hz: 1497.9067913464596, pm_w_c_hz: 1161.1705199188461}
 predictions:
-  continuous: {bandwidth_hz: 217.9887008460563, peak_db: -9.247575466289853e-06, gm_db: 11.482152901059452,
-    pm_deg: 79.02844576433742, rise_s: 0.0015243908234316675, settling_s: 0.0029909054658837117, overshoot_pct: 2.467446713616539e-06,
-    stable: true, spectral_abscissa: -1255.3059337559098}
-  discrete: {bandwidth_hz: 248.34398393502602, peak_db: -6.133059904291539e-07, gm_db: 13.035761629045801,
-    pm_deg: 74.33003893764985, rise_s: 0.0013993829090276817, settling_s: 0.0025567132541004646, overshoot_pct: 6.115283273100403e-05,
-    stable: true, spectral_abscissa: -1598.4536463502666}
-  bench: {file: benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0}
+  continuous: {bandwidth_hz: 217.9887008460563, peak_db: -9.247575466289853e-06, gm_db: 11.482152901059452, pm_deg: 79.02844576433742,
+    rise_s: 0.0015243908234316675, settling_s: 0.0029909054658837117, overshoot_pct: 2.467446713616539e-06, stable: true,
+    spectral_abscissa: -1255.3059337559098}
+  discrete: {bandwidth_hz: 227.01690870821486, peak_db: -7.685702804007714e-07, gm_db: 12.108121385284424, pm_deg: 77.45975293808246,
+    rise_s: 0.0014943939938403148, settling_s: 0.0027177993660378245, overshoot_pct: 1.9255209426916053e-06, stable: true,
+    spectral_abscissa: -1348.521907844371}
+  bench: {file: benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0, compute_delay_samples: 0}

@@ -33,6 +33,10 @@ def bench_file(tmp: Path, name: str = "bench", base: str = "emulated.yaml",
     if "emulator" in raw:
         raw["emulator"]["plant"] = str(PLANT)
     raw = merge(raw, changes)
+    if "loop" not in changes:
+        # the box protocol's timing: the command sent with SYNC k is seen from SYNC k+1 on
+        # (the ideal bench's 0 stands for a single-rate board, not for a box on a link)
+        raw["loop"] = {"compute_delay_samples": 1}
     p = tmp / f"{name}.yaml"
     p.write_text(yaml.safe_dump(raw, sort_keys=False))
     return p

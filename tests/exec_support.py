@@ -28,6 +28,11 @@ def bench_file(tmp: Path, name: str = "bench", **changes: Any) -> Path:
     raw = yaml.safe_load((ROOT / "benches" / "emulated.yaml").read_text())
     raw["emulator"]["plant"] = str(PLANT)
     raw = _merge(raw, changes)
+    link = raw["box"].get("link") or {}
+    iface = (raw["box"].get("can") or {}).get("interface", "virtual")
+    if "loop" not in changes and (link.get("stands_for", "ideal") != "ideal"
+                                  or iface not in ("virtual", "udp_multicast")):
+        raw["loop"] = {"compute_delay_samples": 1}   # a link: 0 is refused there
     p = tmp / f"{name}.yaml"
     p.write_text(yaml.safe_dump(raw, sort_keys=False))
     return p

@@ -14,6 +14,7 @@ from hil.design import locus, predict_dt
 from hil.design.designfile import load_design
 from hil.design.plant import load_plant
 from hil.design.predict_ct import PREDICTION_KEYS
+from hil.loop.bench import load_bench
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -120,7 +121,7 @@ def test_joint_quick_beats_the_paper(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert out["baseline"]["ratio"] >= 1.5
     # re-check the written design independently of the search
     d = load_design(dst)
-    timing = predict_dt.BenchTiming(5e-5)
+    timing = load_bench(ROOT / "benches/emulated.yaml").timing()   # the bench it was made for
     for plant in (d.plant, load_plant(ROOT / "designs/stage-loaded.yaml")):
         cl = predict_dt.closed_loop(plant, d.g, d.tau_s, d.kp, d.ki, timing)
         assert cl.spectral_radius() < 1.0
@@ -144,7 +145,8 @@ def test_check_on_the_loaded_plant(capsys: pytest.CaptureFixture[str]) -> None:
                  "--plant", str(ROOT / "designs/stage-loaded.yaml"), "--json"]) == 0
     out = _json(capsys)
     ref = predict_dt.predict_discrete(load_plant(ROOT / "designs/stage-loaded.yaml"), 0.3292,
-                                      2.1721e-4, 0.3, 2800.0, predict_dt.BenchTiming(5e-5))
+                                      2.1721e-4, 0.3, 2800.0,
+                                      load_bench(ROOT / "benches/emulated.yaml").timing())
     assert out["discrete"]["bandwidth_hz"] == pytest.approx(ref["bandwidth_hz"], rel=1e-12)
 
 
@@ -165,20 +167,26 @@ def test_pi_without_critical_frequency_is_a_clear_error(
 
 def test_pi_warns_where_the_sampled_loop_misses_the_margins(
         paper_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    # the paper's point is inside the continuous region, but on the 20 kHz bench its PM
-    # is 54 deg and its peak 1.08 dB (design.md: one sample of computation delay, ZOH)
+    # the paper's point is inside the continuous region, but on a 20 kHz bench with one
+    # sample of computation delay its PM is 54 deg and its peak 1.08 dB (design.md, ZOH)
+    one = ["--bench", str(ROOT / "benches/emulated-udp.yaml")]
     assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
-                 "--kp", "0.3", "--ki", "2800", "--json"]) == 0
+                 "--kp", "0.3", "--ki", "2800", "--json", *one]) == 0
     warnings = _json(capsys)["warnings"]
     assert len(warnings) == 2
     assert warnings[0].startswith("discrete pm_deg = 53.9") and "< 60 deg" in warnings[0]
     assert warnings[1].startswith("discrete peak_db = 1.08 dB > 1 dB")
     # text mode says it on stderr, with what to do about it
     assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
-                 "--kp", "0.3", "--ki", "2800"]) == 0
+                 "--kp", "0.3", "--ki", "2800", *one]) == 0
     err = capsys.readouterr().err
     assert err.count("warning:") == 2 and "--model discrete" in err
     # a point chosen on the sampled loop itself meets what was asked there: no warning
     assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
-                 "--model", "discrete", "--json"]) == 0
+                 "--model", "discrete", "--json", *one]) == 0
+    assert _json(capsys)["warnings"] == []
+    # on the ideal bench (the paper's board: no computation delay) the paper's point meets
+    # them: peak 0.01 dB, PM 60.7 deg
+    assert main(["design", "pi", "--design", str(paper_copy), "--gm-db", "6", "--pm-deg", "60",
+                 "--kp", "0.3", "--ki", "2800", "--json"]) == 0
     assert _json(capsys)["warnings"] == []

@@ -45,14 +45,13 @@ def bench_sim(plant: Plant, g: float, tau: float, kp: float, ki: float, timing: 
     den = den / den[0]
     n = den.size - 1
     taps = delay_taps(tau, timing.ts_s, timing.interp_order) if g else None
-    d = timing.link_delay_samples
+    d = timing.link_delay_samples + timing.compute_delay_samples
     steps = r.size
     y = np.zeros(steps)
     u = np.zeros(steps)
     v = np.zeros(steps)
     integ, e_prev = 0.0, 0.0
     for k in range(steps):
-        v[k] = u[k - 1 - d] if k - 1 - d >= 0 else 0.0   # held from SYNC k to SYNC k+1
         acc = 0.0
         for i in range(1, n + 1):
             if k - i >= 0:
@@ -67,6 +66,7 @@ def bench_sim(plant: Plant, g: float, tau: float, kp: float, ki: float, timing: 
                 j = k - taps.first - i
                 yd += c * (y[j] if j >= 0 else 0.0)
         u[k] = kp * e + integ + (g * (y[k] - yd) if taps is not None else 0.0)
+        v[k] = u[k - d] if k - d >= 0 else 0.0   # held from SYNC k to SYNC k+1
     return y
 
 
@@ -79,7 +79,8 @@ def test_zoh_matches_python_control(plant: Plant) -> None:
     np.testing.assert_allclose(predict_dt.zoh_response(zd, z), ref, rtol=1e-9)
 
 
-@pytest.mark.parametrize("timing", [BenchTiming(TS), BenchTiming(TS, 3, 0), BenchTiming(TS, 1, 2)])
+@pytest.mark.parametrize("timing", [BenchTiming(TS), BenchTiming(TS, 3, 0), BenchTiming(TS, 1, 2),
+                                    BenchTiming(TS, 1, 0, 0), BenchTiming(TS, 3, 2, 0)])
 @pytest.mark.parametrize(("g", "tau", "kp", "ki"),
                          [(G_PAPER, TAU_PAPER, 0.3, 2800.0), (0.0, 0.0, 0.3, 1500.0)])
 def test_closed_loop_matches_difference_equations(plant: Plant, timing: BenchTiming, g: float,
@@ -91,8 +92,9 @@ def test_closed_loop_matches_difference_equations(plant: Plant, timing: BenchTim
     np.testing.assert_allclose(cl.simulate(r), y_ref, atol=1e-9 * np.max(np.abs(y_ref)))
 
 
-def test_state_space_and_loop_gain_agree(plant: Plant) -> None:
-    timing = BenchTiming(TS)
+@pytest.mark.parametrize("cdelay", [1, 0])
+def test_state_space_and_loop_gain_agree(plant: Plant, cdelay: int) -> None:
+    timing = BenchTiming(TS, compute_delay_samples=cdelay)
     cl = predict_dt.closed_loop(plant, G_PAPER, TAU_PAPER, 0.3, 2800.0, timing)
     model = predict_dt.discrete_model(plant, G_PAPER, TAU_PAPER, timing)
     w = 2 * np.pi * np.array([10.0, 300.0, 766.0, 1500.0, 4000.0, 9000.0])

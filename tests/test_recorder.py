@@ -89,7 +89,7 @@ def test_sigkilled_run_leaves_its_complete_chunks(tmp_path: Path) -> None:
                           "--duration-s", "60", "--out", str(out)],
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
-    while not out.exists() or out.stat().st_size < 1_000_000:
+    while not out.exists() or out.stat().st_size < 1_500_000:   # /loop + /stage
         assert time.monotonic() - t0 < 30 and p.poll() is None
         time.sleep(0.02)
     os.kill(p.pid, signal.SIGKILL)

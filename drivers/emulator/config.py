@@ -10,6 +10,7 @@ at once, whatever the sub-sections say)::
       plant: ../designs/stage-paper.yaml   # relative to the bench file
       seed: 1
       ideal: false
+      truth_rate_hz: 20000.0      # the truth grid (/stage): step Ts / ceil(Ts * rate)
       hysteresis: {enabled: true, model: bouc-wen, substeps: 0, unit_small_signal: true,
                    parameters: {alpha: 0.1, beta: 0.1, gamma: 0.1}}
       noise: {enabled: true, rms_nm: 2.07}          # or rms_v
@@ -38,6 +39,9 @@ RUN_MODES = ("inprocess", "process")
 #: the effects that can be switched on and off by name
 EFFECTS = ("hysteresis", "noise", "dac", "adc", "amplifier", "faults")
 HYSTERESIS_MODELS = ("bouc-wen", "prandtl-ishlinskii")
+
+#: default rate of the truth grid (the paper's 20 kHz), Hz
+DEFAULT_TRUTH_RATE_HZ = 20_000.0
 
 #: paper: strain-gauge sensor resolution, nm (taken as the rms sensor noise)
 PAPER_RESOLUTION_NM = 2.07
@@ -180,6 +184,8 @@ class EmulatorConfig:
     run: str = "inprocess"
     seed: int = 0
     ideal: bool = False
+    #: rate of the truth grid the plant is integrated on (never coarser than Ts), Hz
+    truth_rate_hz: float = DEFAULT_TRUTH_RATE_HZ
     hysteresis: HysteresisConfig = field(default_factory=HysteresisConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     dac: ConverterConfig = field(default_factory=ConverterConfig)

@@ -1,17 +1,27 @@
 """The emulated stage's physics, clocked by SYNC: DAC, amplifier, hysteresis, plant, noise, ADC.
 
-One call of :meth:`StageModel.sample_and_apply` is one SYNC::
+One call of :meth:`StageModel.sample_and_apply` is one SYNC. With one sample of
+computation delay (``compute_delay_samples = 1``, where the sample comes back
+over a link)::
 
     y_k  = C x_k (+ D v_{k-1})          sampled NOW, + noise, -> ADC code
-    u_k  = DAC(code) -> amplifier (limits, slew) -> v_k = c (u_k - h(u_k))  (hysteresis)
-    x_{k+1} = Phi x_k + Gamma v_k       v_k held for one Ts (ZOH)
+    u    = DAC(code) -> amplifier (limits) -> v = c (u - h(u))      (hysteresis)
+    x_{k+1} = Phi x_k + Gamma v         v held for one Ts (ZOH) from SYNC k
 
-``Phi = e^{A Ts}`` and ``Gamma = int_0^Ts e^{A t} dt B`` come once from
-:func:`scipy.linalg.expm` of the augmented matrix of a balanced realisation:
-the plant is integrated exactly, and the hysteresis is rate-independent, so it
-moves only at the SYNC instants and needs no sub-steps in time. The update is
-straight-line float arithmetic generated from the coefficients once (no numpy
-per step); the noise comes from a seeded numpy generator in blocks.
+and with none (``0``, a single-rate board that writes the DAC in the step it
+samples): the command that arrives with SYNC k was computed from ``y_{k-1}``
+and is held over ``[t_{k-1}, t_k)`` (lockstep makes that exact), then ``y_k``
+is sampled.
+
+The plant is integrated exactly on a fixed *truth grid* of step ``h = Ts / m``
+(``m = max(1, ceil(Ts * truth_rate_hz))``): ``Phi_h = e^{A h}``, ``Gamma_h =
+int_0^h e^{A t} dt B`` from one :func:`scipy.linalg.expm` of the augmented matrix
+of a balanced realisation. The plant input is piecewise constant on that grid
+(the DAC holds it for a whole Ts, the hysteresis is rate-independent and moves
+only when the DAC does), so the ZOH is exact on every grid point, and the state
+at the next SYNC is ``m`` grid steps on. The noise-free position on the grid is
+the truth (:meth:`StageModel.drain_truth`): what the stage did between the
+loop's samples.
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ from enum import IntFlag
 import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
+from numpy.typing import NDArray
 
 from drivers.emulator.config import EmulatorConfig, PlantModel
 from drivers.emulator.hysteresis import BoucWen, BoucWenParams, PrandtlIshlinskii
@@ -76,32 +87,70 @@ def zoh_matrices(
     return e[:n, :n].copy(), e[:n, n].copy(), cb[0].copy(), float(d[0, 0])
 
 
-def _advance_function(
-    phi: np.ndarray, gamma: np.ndarray, c: np.ndarray, d: float
-) -> Callable[[list[float], float], float]:
-    """Straight-line code for ``x <- Phi x + Gamma v``; returns ``C x_new + D v``.
+def truth_substeps(ts_s: float, truth_rate_hz: float) -> int:
+    """Grid steps per loop period: ``max(1, ceil(Ts * truth_rate_hz))`` (never coarser than Ts)."""
+    return max(1, math.ceil(ts_s * truth_rate_hz - 1e-9))
 
-    The coefficients are written as exact float literals (``repr`` round-trips).
+
+class _Grid:
+    """The plant on the truth grid: one loop period as ``m`` exact ZOH steps of ``h``.
+
+    ``phi``/``gamma`` advance one Ts (``Phi_h^m`` and its input sum); ``cj``/``dj`` give
+    the output at the grid points ``t_k + j h``, j = 0..m-1, from ``x_k`` and the held
+    input ``v``: ``y_j = cj[j] . x_k + dj[j] v``.
     """
-    n = phi.shape[0]
-    xs = [f"x{i}" for i in range(n)]
-    lines = ["def advance(x, v):"]
-    lines.append(f"    {', '.join(xs)}, = x")
-    for i in range(n):
-        terms = [f"{float(phi[i, j])!r} * x{j}" for j in range(n)]
-        terms.append(f"{float(gamma[i])!r} * v")
-        lines.append(f"    n{i} = " + " + ".join(terms))
-    for i in range(n):
-        lines.append(f"    x[{i}] = n{i}")
-    out = [f"{float(c[j])!r} * n{j}" for j in range(n)]
-    if d != 0.0:
-        out.append(f"{d!r} * v")
-    lines.append("    return " + " + ".join(out))
-    namespace: dict[str, object] = {}
-    exec(compile("\n".join(lines), "<stage-advance>", "exec"), namespace)  # generated code
-    fn = namespace["advance"]
-    assert callable(fn)
-    return fn
+
+    def __init__(self, plant: PlantModel, ts_s: float, m: int) -> None:
+        h = ts_s / m
+        ph, gh, c, d = zoh_matrices(plant, h)
+        n = ph.shape[0]
+        cj = np.empty((m, n))
+        dj = np.empty(m)
+        p = np.eye(n)
+        g = np.zeros(n)
+        for j in range(m):
+            cj[j] = c @ p
+            dj[j] = c @ g + d
+            g = ph @ g + gh
+            p = ph @ p
+        self.m, self.h_s, self.n = m, h, n
+        self.phi, self.gamma, self.c, self.d = p, g, c, d
+        self.cj, self.dj = cj, dj
+        #: rows of (Phi | Gamma) as tuples, for the per-SYNC update without numpy
+        self.rows = [(tuple(float(v) for v in p[i]), float(g[i])) for i in range(n)]
+        self.c_t = tuple(float(v) for v in c)
+
+
+Advance = Callable[[list[float], float], tuple[list[float], float]]
+
+
+def _advancer(grid: _Grid) -> Advance:
+    """``(x, v) -> (Phi x + Gamma v, C x_new + D v)`` on Python floats (no numpy per SYNC).
+
+    Third order (the paper's stage) is written out; other orders loop over the rows.
+    """
+    rows, c, d = grid.rows, grid.c_t, grid.d
+    if grid.n == 3:
+        (a00, a01, a02), g0 = rows[0]
+        (a10, a11, a12), g1 = rows[1]
+        (a20, a21, a22), g2 = rows[2]
+        c0, c1, c2 = c
+
+        def adv3(x: list[float], v: float) -> tuple[list[float], float]:
+            x0, x1, x2 = x
+            n0 = a00 * x0 + a01 * x1 + a02 * x2 + g0 * v
+            n1 = a10 * x0 + a11 * x1 + a12 * x2 + g1 * v
+            n2 = a20 * x0 + a21 * x1 + a22 * x2 + g2 * v
+            return [n0, n1, n2], c0 * n0 + c1 * n1 + c2 * n2 + d * v
+
+        return adv3
+
+    def adv(x: list[float], v: float) -> tuple[list[float], float]:
+        nx = [math.fsum([g * v, *(p * xi for p, xi in zip(row, x, strict=True))])
+              for row, g in rows]
+        return nx, math.fsum([d * v, *(ci * xi for ci, xi in zip(c, nx, strict=True))])
+
+    return adv
 
 
 class StageModel:
@@ -113,6 +162,12 @@ class StageModel:
         Plant and effects (see :mod:`drivers.emulator.config`).
     ts_s : float
         Sample period (the bench's Ts), s: the DAC holds each command this long.
+    compute_delay_samples : int
+        1: the command of SYNC k is held from SYNC k (computed from y_{k-1} over a link:
+        one sample of computation delay); 0: it is held from SYNC k-1 (a single-rate
+        board: no computation delay). See the module notes.
+    record_truth : bool
+        Keep the noise-free position on the truth grid for :meth:`drain_truth`.
 
     Notes
     -----
@@ -121,16 +176,23 @@ class StageModel:
     0 V, virgin hysteresis, noise generator re-seeded, cycle count 0).
     """
 
-    def __init__(self, cfg: EmulatorConfig, ts_s: float) -> None:
+    def __init__(self, cfg: EmulatorConfig, ts_s: float, compute_delay_samples: int = 1,
+                 record_truth: bool = False) -> None:
         if not (ts_s > 0.0 and math.isfinite(ts_s)):
             raise DriverConfigError(
                 f"{cfg.source}: ts_s: expected a finite period > 0, got {ts_s!r}")
+        if compute_delay_samples not in (0, 1):
+            raise DriverConfigError(f"{cfg.source}: compute_delay_samples: expected 0 or 1, "
+                                    f"got {compute_delay_samples!r}")
         self.cfg = cfg
         self.ts_s = float(ts_s)
-        phi, gamma, c, d = zoh_matrices(cfg.plant, self.ts_s)
-        self.phi, self.gamma, self.c, self.d = phi, gamma, c, d
-        self._advance = _advance_function(phi, gamma, c, d)
-        self._n = phi.shape[0]
+        self.compute_delay_samples = int(compute_delay_samples)
+        self.record_truth = bool(record_truth)
+        grid = _Grid(cfg.plant, self.ts_s, truth_substeps(self.ts_s, cfg.truth_rate_hz))
+        self.grid = grid
+        self.phi, self.gamma, self.c, self.d = grid.phi, grid.gamma, grid.c, grid.d
+        self._advance = _advancer(grid)
+        self._n = grid.n
         # converters
         dac, adc = cfg.dac, cfg.adc
         self._dac_full = dac.full_code
@@ -186,6 +248,40 @@ class StageModel:
         self._rng = np.random.Generator(np.random.PCG64(self.cfg.seed))
         self._noise: list[float] = []
         self._noise_i = 0
+        self._truth_x: list[list[float]] = []   # x at the start of each held interval
+        self._truth_v: list[float] = []         # the input held over it
+        self._truth_i0 = 0                      # interval index of the first one kept
+        self._intervals = 0                     # held intervals integrated so far
+
+    def drain_truth(self) -> tuple[int, NDArray[np.float64]]:
+        """The noise-free sensor volts on the truth grid since the last drain.
+
+        Returns ``(i0, y)``: ``y[j]`` is the position at ``(i0 + j) h`` after SYNC 0
+        (``h = Ts / m``, :attr:`truth_step_s`); with ``record_truth`` off, ``(0, [])``.
+        Grid points before SYNC 0 (the interval held before it, without computation
+        delay) are left out.
+        """
+        xs, vs = self._truth_x, self._truth_v
+        i0 = self._truth_i0
+        self._truth_x, self._truth_v = [], []
+        self._truth_i0 = self._intervals
+        if not xs:
+            return i0 * self.grid.m, np.zeros(0)
+        x = np.asarray(xs, dtype=np.float64)
+        v = np.asarray(vs, dtype=np.float64)
+        y = (x @ self.grid.cj.T + v[:, None] * self.grid.dj[None, :]).ravel()
+        # interval j starts at SYNC j (held after the sample), or at SYNC j - 1 without
+        # computation delay (held up to the sample)
+        first = (i0 - (1 - self.compute_delay_samples)) * self.grid.m
+        if first < 0:
+            y = y[-first:]
+            first = 0
+        return first, y
+
+    @property
+    def truth_step_s(self) -> float:
+        """Step h of the truth grid, s (Ts / m)."""
+        return self.grid.h_s
 
     @property
     def status(self) -> int:
@@ -260,16 +356,33 @@ class StageModel:
         self._u = u
         v = u if self._hyst is None else self._hyst.apply(u)
         self._v = v
-        self._y = self._advance(self._x, v)
+        x = self._x
+        if self.record_truth:
+            self._truth_x.append(x)
+            self._truth_v.append(v)
+        self._intervals += 1
+        self._x, self._y = self._advance(x, v)
         return st
 
     def sample_and_apply(self, dac_code: int) -> int:
-        """One SYNC: return the ADC code of the state now, then hold ``dac_code`` for Ts.
+        """One SYNC: the ADC code of the position now, and ``dac_code`` held for one Ts.
 
-        A code outside ``[0, 2**bits - 1]`` is clipped (``DAC_CLIPPED``) when the
-        DAC effect is on; with it off the code maps linearly to volts unclipped.
+        With one sample of computation delay the code is held from now on (after the
+        sample); without, over the period that ends now (before the sample). A code
+        outside ``[0, 2**bits - 1]`` is clipped (``DAC_CLIPPED``) when the DAC effect is
+        on; with it off the code maps linearly to volts unclipped.
         """
         st = 0
+        if self._dac_on:
+            if dac_code < 0:
+                dac_code = 0
+                st |= StageStatus.DAC_CLIPPED
+            elif dac_code > self._dac_full:
+                dac_code = self._dac_full
+                st |= StageStatus.DAC_CLIPPED
+        u = self._dac_min + dac_code * self._dac_lsb
+        if self.compute_delay_samples == 0:
+            st = self._apply(u, st)
         # sample now
         y = self._y
         if self._noise_rms != 0.0:
@@ -290,20 +403,15 @@ class StageModel:
                 self._frozen_code = code
             code = self._frozen_code
             st |= StageStatus.SENSOR_FROZEN
-        # apply the command
-        if self._dac_on:
-            if dac_code < 0:
-                dac_code = 0
-                st |= StageStatus.DAC_CLIPPED
-            elif dac_code > self._dac_full:
-                dac_code = self._dac_full
-                st |= StageStatus.DAC_CLIPPED
-        self._status = self._apply(self._dac_min + dac_code * self._dac_lsb, st)
+        if self.compute_delay_samples:
+            st = self._apply(u, st)
+        self._status = st
         self._cycle += 1
         return code
 
     def sample_and_apply_volts(self, dac_v: float) -> float:
-        """One SYNC in volts: return the sensor volts now, then hold ``dac_v`` for Ts.
+        """One SYNC in volts: the sensor volts now, and ``dac_v`` held for one Ts (before
+        or after the sample, as :meth:`sample_and_apply`).
 
         With the DAC effect on, ``dac_v`` is rounded to the DAC's code grid and
         clipped to its range; with the ADC effect on, the returned volts are the
@@ -311,6 +419,15 @@ class StageModel:
         effects off) this is the exact ZOH-discretised linear plant.
         """
         st = 0
+        u = dac_v
+        if self._dac_on:
+            q = (u - self._dac_min) / self._dac_lsb
+            if q < -0.5 or q > self._dac_full + 0.5:
+                st |= StageStatus.DAC_CLIPPED
+            code = min(max(math.floor(q + 0.5), 0), self._dac_full)
+            u = self._dac_min + code * self._dac_lsb
+        if self.compute_delay_samples == 0:
+            st = self._apply(u, st)
         y = self._y
         if self._noise_rms != 0.0:
             y += self._noise_rms * self._noise_sample()
@@ -324,13 +441,8 @@ class StageModel:
                 self._frozen_v = y
             y = self._frozen_v
             st |= StageStatus.SENSOR_FROZEN
-        u = dac_v
-        if self._dac_on:
-            q = (u - self._dac_min) / self._dac_lsb
-            if q < -0.5 or q > self._dac_full + 0.5:
-                st |= StageStatus.DAC_CLIPPED
-            code = min(max(math.floor(q + 0.5), 0), self._dac_full)
-            u = self._dac_min + code * self._dac_lsb
-        self._status = self._apply(u, st)
+        if self.compute_delay_samples:
+            st = self._apply(u, st)
+        self._status = st
         self._cycle += 1
         return y

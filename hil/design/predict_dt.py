@@ -5,7 +5,10 @@ The sampled loop (``docs/design-pi.md``, ``notes/contracts``):
 * plant: ZOH discretisation of ``G`` at the bench's ``Ts`` (``scipy.signal.cont2discrete``);
   ``y_k`` is the sensor sample at SYNC ``k`` (the state *before* that SYNC's command is applied);
 * timing: ``u_k`` is computed from ``y_k`` and applied at SYNC ``k+1`` (one sample of
-  computation delay), plus ``box.link.delay_samples`` whole samples of link delay;
+  computation delay, ``loop.compute_delay_samples: 1``, where the sample comes back over a
+  link) or held from SYNC ``k`` itself (``0``: a single-rate board that writes the DAC in
+  the step it samples, as the paper's dSPACE board), plus ``box.link.delay_samples`` whole
+  samples of link delay;
 * DPF: ``u_dpf_k = g (y_k - yd_k)``, ``yd_k = sum_i taps[i] y[k - first - i]`` from
   :func:`hil.design.fracdelay.delay_taps` at the bench's ``dpf_interp_order`` (1 = linear
   interpolation between the two samples around ``tau / Ts``);
@@ -61,13 +64,23 @@ class BenchTiming:
         Lagrange order of the DPF's fractional delay (the bench's ``dpf_interp_order``;
         1 = linear interpolation), see :func:`hil.design.fracdelay.delay_taps`.
     link_delay_samples : int
-        Whole samples of link delay (``box.link.delay_samples``), on top of the one
-        sample of computation delay.
+        Whole samples of link delay (``box.link.delay_samples``), on top of the
+        computation delay.
+    compute_delay_samples : int
+        Samples of computation delay (the bench's ``loop.compute_delay_samples``): 1, the
+        command computed from ``y_k`` is applied at SYNC ``k+1``; 0, it is held from
+        SYNC ``k`` (single-rate board).
     """
 
     ts_s: float
     interp_order: int = 1
     link_delay_samples: int = 0
+    compute_delay_samples: int = 1
+
+    @property
+    def delay_samples(self) -> int:
+        """Whole samples from the command's computation to the plant input: compute + link."""
+        return self.compute_delay_samples + self.link_delay_samples
 
 
 @dataclass(frozen=True)
@@ -131,7 +144,8 @@ def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
                    n: int = 4000, zd: Zoh | None = None) -> FreqModel:
     """The sampled outer loop as a :class:`~hil.design.locus.FreqModel` on ``(0, pi/Ts]``.
 
-    ``P(z) = Gd / (1 - Gd Fd)`` with ``Gd = z^-(1+d) G_zoh(z)`` and
+    ``P(z) = Gd / (1 - Gd Fd)`` with ``Gd = z^-(c+d) G_zoh(z)`` (``c`` the computation
+    delay, ``d`` the link delay, in samples) and
     ``Fd = g (1 - sum_i taps[i] z^-(first+i))``; ``I(z) = Ts/2 (z+1)/(z-1)``.
 
     Parameters
@@ -167,7 +181,7 @@ def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
     zd = zd if zd is not None else zoh(plant, ts)
     taps = _taps(g, tau_s, timing)
     fir = taps.as_fir() if taps is not None else np.zeros(1)
-    delay = 1 + timing.link_delay_samples
+    delay = timing.delay_samples
     w_ny = np.pi / ts
     w_lo = min(reference_frequency(plant, tau_s) * 1e-4, w_ny * 1e-5)
     w = np.logspace(np.log10(w_lo), np.log10(w_ny), n)
@@ -185,6 +199,7 @@ def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
     info = {"plant": plant.name, "g": g, "tau_s": tau_s, "ts_s": ts,
             "interp_order": timing.interp_order,
             "link_delay_samples": timing.link_delay_samples,
+            "compute_delay_samples": timing.compute_delay_samples,
             "taps": None if taps is None else {"first": taps.first,
                                                 "taps": [float(x) for x in taps.taps]}}
     return FreqModel("discrete", outer, integ, w, ts_s=ts, info=info)
@@ -227,16 +242,17 @@ def closed_loop(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
                 timing: BenchTiming, zd: Zoh | None = None) -> ClosedLoop:
     """Build the sampled closed loop's state matrices (see the module notes).
 
-    State: plant ``x_k`` (n), commands ``u_{k-1} .. u_{k-1-d(-1)}``, outputs
+    State: plant ``x_k`` (n), commands ``u_{k-1} .. u_{k-D(-1)}`` (``D`` = computation +
+    link delay; none when ``D = 0`` and the plant is strictly proper), outputs
     ``y_{k-1} .. y_{k-M}`` for the DPF's taps, the Tustin integrator ``I_{k-1}``
-    and ``e_{k-1}``.
+    and ``e_{k-1}``. With ``D = 0`` the plant's input over ``[k, k+1)`` is ``u_k`` itself.
     """
     ts = timing.ts_s
     zd = zd if zd is not None else zoh(plant, ts)
     n = zd.phi.shape[0]
-    d = timing.link_delay_samples
+    dd = timing.delay_samples
     extra = 1 if zd.j != 0.0 else 0  # biproper: y_k sees the command held before SYNC k
-    nu = d + 1 + extra
+    nu = dd + extra
     taps = _taps(g, tau_s, timing)
     fir = taps.as_fir() if taps is not None else np.zeros(1)
     ny = max(fir.size - 1, 0)
@@ -248,7 +264,7 @@ def closed_loop(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     y_row = np.zeros(size)
     y_row[ix] = zd.h
     if extra:
-        y_row[n + d + 1] = zd.j
+        y_row[n + dd] = zd.j
 
     def y_back(j: int) -> NDArray[np.float64]:
         if j == 0:
@@ -269,9 +285,14 @@ def closed_loop(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     a = np.zeros((size, size))
     b = np.zeros(size)
     a[ix, ix] = zd.phi
-    a[ix, n + d] += zd.gamma
-    a[n] = u_row
-    b[n] = u_r
+    if dd == 0:                      # the command of this step is the plant's input now
+        a[ix] += np.outer(zd.gamma, u_row)
+        b[ix] += zd.gamma * u_r
+    else:
+        a[ix, n + dd - 1] += zd.gamma
+    if nu:
+        a[n] = u_row
+        b[n] = u_r
     for j in range(1, nu):
         a[n + j, n + j - 1] = 1.0
     if ny:
@@ -433,4 +454,5 @@ def loop_predictions(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
             "discrete": {k: dt[k] for k in PREDICTION_KEYS},
             "bench": {"file": bench_file, "ts_s": timing.ts_s,
                       "dpf_interp_order": timing.interp_order,
-                      "link_delay_samples": timing.link_delay_samples}}
+                      "link_delay_samples": timing.link_delay_samples,
+                      "compute_delay_samples": timing.compute_delay_samples}}

@@ -76,6 +76,7 @@ class Run:
     result: dict[str, str] | None          #: metadata ``hil.result``; None if cut short
     events: list[Event] = field(default_factory=list)
     timing: np.ndarray | None = None       #: structured ``/timing`` rows (real time only)
+    stage: np.ndarray | None = None        #: structured ``/stage`` rows (emulated, in-process)
     attachments: dict[str, bytes] = field(default_factory=dict)
     truncated: bool = False                #: the data section ends before DataEnd
     notes: list[str] = field(default_factory=list)
@@ -473,6 +474,10 @@ def read_run(path: str | Path) -> Run:
     timing = rd.fixed_topic(TIMING_TOPIC, required=False)
     if timing is not None and timing.shape[0] == 0:
         timing = None
+    stage = rd.fixed_topic(loopschema.STAGE_TOPIC, required=False)
+    if stage is not None and stage.shape[0] == 0:
+        stage = None
     return Run(path=p, loop=loop, run_meta=rd.metadata["hil.run"],
                result=rd.metadata.get("hil.result"), events=rd.events(), timing=timing,
+               stage=stage,
                attachments=rd.attachments, truncated=rd.truncated, notes=rd.notes)

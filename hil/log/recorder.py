@@ -71,6 +71,9 @@ from hil.log.schema import (
     LOOP_SCHEMA_TEXT,
     LOOP_STRUCT,
     LOOP_TOPIC,
+    STAGE_SCHEMA_NAME,
+    STAGE_SCHEMA_TEXT,
+    STAGE_TOPIC,
     TIMING_SCHEMA_NAME,
     TIMING_SCHEMA_TEXT,
     TIMING_STRUCT,
@@ -108,9 +111,13 @@ _TIMING_LEN = _TIMING_REC.size - 9
 _CDR = b"\x00\x01\x00\x00"
 # Chunk record head: opcode, length, start, end, uncompressed size, crc, compression length
 _CHUNK_HEAD = struct.Struct("<BQQQQII")
-LOOP_CH, TIMING_CH, EVENTS_CH, CAN_CH = 1, 2, 3, 4
+LOOP_CH, TIMING_CH, EVENTS_CH, CAN_CH, STAGE_CH = 1, 2, 3, 4, 5
 _CAN_REC = struct.Struct(_MSG_HDR + CAN_STRUCT.format[1:])
 _CAN_LEN = _CAN_REC.size - 9
+#: a whole /stage Message record (header + CDR payload) as one packed numpy row
+_STAGE_REC = np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"),
+                       ("log", "<u8"), ("pub", "<u8"), ("cdr", "V4"), ("i", "<u8"),
+                       ("t_ns", "<i8"), ("y", "<f8"), ("y_um", "<f8")])
 
 
 @dataclass
@@ -209,6 +216,8 @@ class Recorder:
                    data=TIMING_SCHEMA_TEXT.encode()),
             Schema(id=3, name="foxglove.Log", encoding="jsonschema",
                    data=json.dumps(_LOG_SCHEMA).encode()),
+            Schema(id=5, name=STAGE_SCHEMA_NAME, encoding="ros2msg",
+                   data=STAGE_SCHEMA_TEXT.encode()),
         ]
         self._channels = [
             Channel(id=LOOP_CH, topic=LOOP_TOPIC, message_encoding="cdr", schema_id=1,
@@ -216,6 +225,8 @@ class Recorder:
             Channel(id=TIMING_CH, topic=TIMING_TOPIC, message_encoding="cdr", schema_id=2,
                     metadata={}),
             Channel(id=EVENTS_CH, topic=EVENTS_TOPIC, message_encoding="json", schema_id=3,
+                    metadata={}),
+            Channel(id=STAGE_CH, topic=STAGE_TOPIC, message_encoding="cdr", schema_id=5,
                     metadata={}),
         ]
         if self.can_frames:
@@ -283,6 +294,26 @@ class Recorder:
                                  can_id, flags, len(data), data))
         if len(buf) >= self.chunk_steps:
             self._flush_can()
+    def stage_block(self, i0: int, y_v: np.ndarray, m: int, v_per_um: float) -> None:
+        """``/stage`` messages for truth grid points ``i0, i0 + 1, ...`` (step Ts / m)."""
+        n = int(y_v.shape[0])
+        if n == 0:
+            return
+        i = np.arange(i0, i0 + n, dtype=np.uint64)
+        t = (i.astype(np.int64) * self.ts_ns) // int(m)
+        rows = np.zeros(n, dtype=_STAGE_REC)
+        rows["op"] = 5
+        rows["len"] = _STAGE_REC.itemsize - 9
+        rows["ch"] = STAGE_CH
+        rows["seq"] = i & np.uint64(0xFFFFFFFF)
+        rows["log"] = rows["pub"] = self.start_unix_ns + t
+        rows["cdr"] = np.frombuffer(_CDR, dtype="V4")[0]
+        rows["i"], rows["t_ns"], rows["y"] = i, t, y_v
+        rows["y_um"] = y_v / v_per_um
+        data = rows.tobytes()
+        size = _STAGE_REC.itemsize
+        self._submit(("chunk", STAGE_CH, [data[j: j + size] for j in range(0, len(data), size)],
+                      size))
 
     # ------------------------------------------------------------ rare records
     def event(self, level: int, message: str, k: int | None = None,

@@ -100,3 +100,17 @@ def pack_timing(k: int, t_start_ns: int, compute_ns: int, lateness_ns: int, over
 def unpack_timing(payloads: bytes) -> np.ndarray:
     """Concatenated ``/timing`` payloads -> structured array with the fields above."""
     return np.frombuffer(payloads, dtype=TIMING_DTYPE)
+
+
+# ---------------------------------------------------------------- /stage (emulated runs)
+#: (name, ros2 type, numpy dtype, meaning with units)
+STAGE_FIELDS: tuple[tuple[str, str, str, str], ...] = (
+    ("i", "uint64", "<u8", "truth grid index (step h = Ts / m from SYNC 0)"),
+    ("t_ns", "int64", "<i8", "time i*h, ns"),
+    ("y", "float64", "<f8", "noise-free stage position, sensor V"),
+    ("y_um", "float64", "<f8", "noise-free stage position, um"),
+)
+
+STAGE_SCHEMA_NAME = "hil_msgs/msg/Stage"
+STAGE_TOPIC = "/stage"
+STAGE_SCHEMA_TEXT, STAGE_STRUCT, STAGE_DTYPE = _layout(STAGE_FIELDS)

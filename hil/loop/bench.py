@@ -32,6 +32,9 @@ A bench file is YAML::
     dpf_interp_order: 1           # fractional delay: Lagrange order (1 = linear)
     record:
       can_frames: false           # every CAN frame of the run on the log's /can channel
+    loop:
+      compute_delay_samples: 1    # 1: u_k (from y_k) applied at SYNC k+1 (a link);
+                                  # 0: held from SYNC k (single-rate board; ideal link only)
 
 Every section is validated when the file is loaded, by the models of
 :mod:`hil.loop.benchmodel` (the same ones ``hil schema bench`` publishes). The
@@ -106,6 +109,8 @@ class Bench:
     box: dict[str, Any]
     emulator: dict[str, Any] | None
     dpf_interp_order: int = 1
+    #: 1: the command computed from y_k is applied at SYNC k+1; 0: held from SYNC k
+    compute_delay_samples: int = 1
     source: str = "<bench>"
     raw: dict[str, Any] = field(default_factory=dict)
     record: Record = field(default_factory=Record)
@@ -118,7 +123,8 @@ class Bench:
     def timing(self) -> BenchTiming:
         """What the design module's discrete prediction needs of this bench.
 
-        ``ts_s``, ``dpf_interp_order`` and ``box.link.delay_samples``; a bad
+        ``ts_s``, ``dpf_interp_order``, ``loop.compute_delay_samples`` and
+        ``box.link.delay_samples``; a bad
         ``delay_samples`` is a :class:`~hil.errors.DesignError` naming the key.
         """
         from hil.design.predict_dt import BenchTiming
@@ -130,7 +136,8 @@ class Bench:
                 f"{self.source}: key 'box.link.delay_samples': expected an integer >= 0, "
                 f"got {d!r}")
         return BenchTiming(ts_s=self.ts_s, interp_order=self.dpf_interp_order,
-                           link_delay_samples=d)
+                           link_delay_samples=d,
+                           compute_delay_samples=self.compute_delay_samples)
 
 
 def bench_from_mapping(data: Any, source: str, base_dir: str | Path | None = None) -> Bench:
@@ -162,6 +169,7 @@ def bench_from_mapping(data: Any, source: str, base_dir: str | Path | None = Non
         box=dict(data["box"]),
         emulator=dict(data["emulator"]) if m.emulator is not None else None,
         dpf_interp_order=m.dpf_interp_order,
+        compute_delay_samples=m.loop.compute_delay_samples,
         source=source,
         raw=dict(data),
         record=record,

@@ -366,11 +366,16 @@ class Noise(Strict):
                                 "(at most 10), sensor volts rms")
     rms_nm: float | None = Field(None, ge=0.0, le=1e6, description="a finite number >= 0 "
                                  "(at most 1e6), nm rms")
+    level: Literal["resolution", "paper-table-i"] | None = Field(
+        None, description="one of 'resolution' (the paper's 2.07 nm), 'paper-table-i' (5.95 nm: "
+        "what Table I's 1 Hz rows imply)")
 
     @model_validator(mode="after")
     def _one(self) -> Noise:
-        if self.rms_v is not None and self.rms_nm is not None:
-            raise Problem("rms_nm", "either rms_v or rms_nm, not both", self.rms_nm)
+        given = [k for k in ("rms_v", "rms_nm", "level") if getattr(self, k) is not None]
+        if len(given) > 1:
+            raise Problem(given[1], f"one of rms_v, rms_nm, level, not both {given[0]} and "
+                          f"{given[1]}", getattr(self, given[1]))
         return self
 
 
@@ -396,11 +401,15 @@ class Amplifier(Strict):
     enabled: bool = True
     min_v: Volt = Field(0.0, description="a finite number in [-1000, 1000] V")
     max_v: Volt = Field(10.0, description="a finite number in [-1000, 1000] V")
-    slew_v_per_s: float = Field(1.0e6, gt=0.0, le=1e12, description="a finite number > 0 (at "
-                                "most 1e12), V/s")
+    slew_v_per_s: Any = Field(None, description="no such key any more: the emulated amplifier "
+                              "has no slew limit (docs/emulator.md)")
 
     @model_validator(mode="after")
     def _range(self) -> Amplifier:
+        if self.slew_v_per_s is not None:
+            raise Problem("slew_v_per_s", "no such key any more: the emulated amplifier has no "
+                          "slew limit (a piezo amplifier limits current into the stack, far "
+                          "beyond the paper's signals; docs/emulator.md)", self.slew_v_per_s)
         if not self.max_v > self.min_v:
             raise Problem("max_v", f"a value > min_v = {self.min_v}", self.max_v)
         return self
@@ -436,6 +445,9 @@ class Emulator(Strict):
     plant: str = Field(description="a plant file, relative to the bench file")
     seed: int = Field(0, ge=0, description="an integer >= 0")
     ideal: bool = False
+    truth_rate_hz: float = Field(20_000.0, gt=0.0, le=1e7, description="a finite number > 0 "
+                                 "(at most 1e7), Hz: the truth grid the plant is integrated on "
+                                 "and /stage recorded on (never coarser than ts_s)")
     hysteresis: Hysteresis = Field(default_factory=Hysteresis)
     noise: Noise = Field(default_factory=Noise)
     dac: EmuConverter = Field(default_factory=EmuConverter)
@@ -449,6 +461,16 @@ class Record(Strict):
 
     can_frames: bool = Field(False, description="every CAN frame of the run on the log's /can "
                              "channel (hil export --can turns it into .asc/.blf/.log)")
+
+
+class Loop(Strict):
+    """The loop's timing."""
+
+    compute_delay_samples: Literal[0, 1] = Field(1, description="0 or 1: 1, u_k (from y_k) is "
+                                                 "applied at SYNC k+1 (the sample comes back "
+                                                 "over a link); 0, from SYNC k (a single-rate "
+                                                 "board; a simulated bus standing for an ideal "
+                                                 "link only)")
 
 
 # ---------------------------------------------------------------- the file
@@ -468,6 +490,17 @@ class BenchFile(Strict):
     dpf_interp_order: int = Field(1, ge=1, le=7, description="an integer in 1..7 (Lagrange "
                                   "order of the fractional delay)")
     record: Record = Field(default_factory=Record)
+    loop: Loop = Field(default_factory=Loop)
+
+    @model_validator(mode="after")
+    def _delay_needs_an_ideal_link(self) -> BenchFile:
+        if self.loop.compute_delay_samples == 0 and not (
+                self.box.can.interface in SIMULATED_INTERFACES
+                and self.box.link.stands_for is None):
+            raise Problem("loop.compute_delay_samples", "1 where the sample comes back over a "
+                          "link (0 only on a simulated bus whose box.link.stands_for is ideal: "
+                          "a single-rate board)", 0)
+        return self
 
     @model_validator(mode="after")
     def _limits_for_real_boxes(self) -> BenchFile:

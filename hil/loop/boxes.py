@@ -27,6 +27,7 @@ from collections.abc import Callable
 from contextlib import AbstractContextManager
 from pathlib import Path
 from types import FrameType
+from typing import Any, Protocol
 
 from drivers.base import Box
 from drivers.canbox import CanBox, Peer
@@ -107,11 +108,37 @@ def node_for_bench(bench: Bench, cfg: BoxConfig) -> EmulatorNode:
     if bench.emulator is None:
         raise LinkError(f"{bench.source}: this bench names no emulator")
     ecfg = emulator_config(bench.emulator, bench.source, Path(bench.source).parent)
-    stage = StageModel(ecfg, bench.ts_s)
+    stage = StageModel(ecfg, bench.ts_s, compute_delay_samples=bench.compute_delay_samples,
+                       record_truth=True)
     full = (1 << cfg.dac.bits) - 1
     span = cfg.dac.max_v - cfg.dac.min_v
     initial = int(min(max(round((bench.limits.safe_v - cfg.dac.min_v) / span * full), 0), full))
     return EmulatorNode(cfg, stage, ecfg.faults, initial_code=initial)
+
+
+class TruthSource(Protocol):
+    """What records ``/stage``: the emulated stage's position on its truth grid."""
+
+    @property
+    def truth_step_s(self) -> float:
+        """Grid step, s."""
+        ...
+
+    def drain_truth(self) -> tuple[int, Any]:
+        """``(i0, volts)`` since the last drain (:meth:`StageModel.drain_truth`)."""
+        ...
+
+
+def truth_source(box: object) -> TruthSource | None:
+    """The in-process emulated stage behind ``box`` that keeps its truth grid, if any.
+
+    An emulator in a process of its own, or a real box, has none: such runs have no
+    ``/stage`` channel.
+    """
+    stage = getattr(getattr(box, "peer", None), "stage", None)
+    if stage is None or not getattr(stage, "record_truth", False):
+        return None
+    return stage
 
 
 # ---------------------------------------------------------------- the emulator as a process

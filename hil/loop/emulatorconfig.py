@@ -43,9 +43,16 @@ def _hysteresis(m: benchmodel.Hysteresis) -> HysteresisConfig:
                             substeps=m.substeps, unit_small_signal=m.unit_small_signal)
 
 
+#: named sensor-noise levels (rms, nm): the paper's resolution, and what its Table I 1 Hz
+#: rows imply (e_rms ~ 0.06 % of a 10 um range for both controllers, noise-dominated)
+NOISE_LEVELS_NM = {"resolution": PAPER_RESOLUTION_NM, "paper-table-i": 5.95}
+
+
 def _noise(m: benchmodel.Noise, plant: Plant) -> NoiseConfig:
     if m.rms_v is not None:
         rms_v = m.rms_v
+    elif m.level is not None:
+        rms_v = NOISE_LEVELS_NM[m.level] * 1e-3 * plant.sensor_v_per_um
     else:
         rms_nm = m.rms_nm if m.rms_nm is not None else PAPER_RESOLUTION_NM
         rms_v = rms_nm * 1e-3 * plant.sensor_v_per_um
@@ -57,8 +64,7 @@ def _converter(m: benchmodel.EmuConverter) -> ConverterConfig:
 
 
 def _amplifier(m: benchmodel.Amplifier) -> AmplifierConfig:
-    return AmplifierConfig(enabled=m.enabled, min_v=m.min_v, max_v=m.max_v,
-                           slew_v_per_s=m.slew_v_per_s)
+    return AmplifierConfig(enabled=m.enabled, min_v=m.min_v, max_v=m.max_v)
 
 
 def _faults(m: benchmodel.Faults, seed: int) -> FaultConfig:
@@ -105,6 +111,7 @@ def emulator_config(data: dict[str, Any], source: str, base_dir: Path) -> Emulat
         run=m.run,
         seed=m.seed,
         ideal=m.ideal,
+        truth_rate_hz=m.truth_rate_hz,
         hysteresis=_hysteresis(m.hysteresis),
         noise=_noise(m.noise, plant),
         dac=_converter(m.dac),

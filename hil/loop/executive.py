@@ -9,6 +9,8 @@ finish the log; return a :class:`RunResult`.
 One step k (the loop timing convention of the contracts)::
 
     sample = box.cycle(k, u_{k-1})   # SYNC k applies u_{k-1}, samples y_k
+                                     # (loop.compute_delay_samples 0: the emulated board
+                                     # held u_{k-1} from SYNC k-1, no computation delay)
     u_k = limits(controller(r_k, y_k))
     record /loop (k, r_k, y_k, e_k, u_pi, u_dpf, u_k, ...), /timing (real time)
 
@@ -51,7 +53,7 @@ from hil.log.schema import LoopFlags
 from hil.loop import pacing
 from hil.loop.bench import Bench
 from hil.loop.boxconfig import box_config
-from hil.loop.boxes import open_box
+from hil.loop.boxes import open_box, truth_source
 from hil.loop.controllers import Controller, make_controller
 from hil.loop.experiments import Experiment
 from hil.loop.safety import MESSAGES, Limiter, SampleGuard, StopReason, stop_ramp
@@ -223,6 +225,7 @@ def run(
         "start_utc": now.strftime("%Y-%m-%dT%H:%M:%S.%fZ"),
         "controller_spec": json.dumps(dataclasses.asdict(spec)),
         "link": link_text,
+        "compute_delay_samples": str(bench.compute_delay_samples),
     }
     the_box = box if box is not None else open_box(bench)
     if bench.record.can_frames and not hasattr(the_box, "frame_sink"):
@@ -315,6 +318,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
     mono = time.monotonic_ns
     sleep = time.sleep
     sleep_min, sleep_margin = pacing.SLEEP_MIN_NS, pacing.SLEEP_MARGIN_NS
+    truth = truth_source(box)       # the emulated stage between samples (/stage), if in-process
+    truth_m = round(ts / truth.truth_step_s) if truth is not None else 1
     u = lim.safe_v
     y = 0.0
     status = 0
@@ -397,6 +402,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
                 detail = f"at step {k - 1}"
                 break
             if k % HEALTH_EVERY == HEALTH_EVERY // 2:
+                if truth is not None:
+                    rec.stage_block(*truth.drain_truth(), truth_m, sens)
                 if not box.health().alive:
                     reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1}"
                     break
@@ -424,6 +431,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, r_um_arr: Any,
             u = u_r
             k += 1
             n_ramp += 1
+        if truth is not None:
+            rec.stage_block(*truth.drain_truth(), truth_m, sens)
     if progress is not None:
         progress(1.0)
     try:

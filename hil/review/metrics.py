@@ -33,6 +33,7 @@ from hil.review.signals import (
     Hysteresis,
     Step,
     Tracking,
+    aligned_hysteresis,
     best_shift,
     best_shift_direct,
     h1_estimate,
@@ -142,6 +143,69 @@ def hysteresis(run: Run, lag_removed: bool = False,
     return hysteresis_width(tw.r_shift if lag_removed else tw.r, tw.y)
 
 
+def table_ii_widths(run: Run, tw: Tracked) -> dict[str, Any]:
+    """The two further Table II definitions: x = u (the command; open loop) and x = r
+    shifted by the branch-aligning shift (closed loop); None where the period is not an
+    integer number of samples."""
+    i0, _ = window(run)
+    n = tw.y.shape[0]
+    out: dict[str, Any] = {"width_x_u_pct": None, "width_aligned_pct": None,
+                           "aligned_shift_samples": None}
+    try:   # a command that does not move (a log without one) has no x = u loop
+        out["width_x_u_pct"] = hysteresis_width(run.col("u")[i0: i0 + n], tw.y).width_pct
+    except LogError:
+        pass
+    pf = _period(run)
+    if abs(pf - round(pf)) < 1e-6:
+        hy, k = aligned_hysteresis(tw.r, tw.y, round(pf))
+        out.update(width_aligned_pct=hy.width_pct, aligned_shift_samples=k)
+    return out
+
+
+def stage_figures(run: Run, tw: Tracked) -> dict[str, Any] | None:
+    """e_m, e_rms and the hysteresis widths on ``/stage`` (the truth grid) over the same
+    window as the loop's; the reference between the loop's samples is linear (the
+    triangle's own shape). None when the run has no /stage or its grid is not whole."""
+    st = run.stage
+    if st is None or st.shape[0] < 2 or tw.t_s.shape[0] < 2:
+        return None
+    h_s = float(st["t_ns"][1] - st["t_ns"][0]) * 1e-9
+    m = round(run.ts_s / h_s)
+    if m < 1 or abs(m * h_s - run.ts_s) > 1e-9 * run.ts_s:
+        return None
+    t_st = st["t_ns"].astype(np.float64) * 1e-9
+    t0 = float(tw.t_s[0])
+    j0 = int(np.searchsorted(t_st, t0 - 0.5 * h_s))
+    n = tw.t_s.shape[0] * m
+    if j0 + n > st.shape[0]:
+        n = ((st.shape[0] - j0) // m) * m
+    pf = _period(run) * m
+    if n <= 0 or abs(pf - round(pf)) > 1e-6:
+        return None
+    p = round(pf)
+    n = (n // p) * p
+    if n == 0:
+        return None
+    t = t_st[j0: j0 + n]
+    r = np.interp(t, run.t_s, run.col("r_um"))
+    y = st["y_um"][j0: j0 + n].astype(np.float64)
+    tr = best_shift(r, y, p)
+    i0, _ = window(run)
+    u = np.repeat(run.col("u")[i0: i0 + n // m], m)   # the command as held on the grid
+    try:
+        w_u: float | None = hysteresis_width(u[:n], y).width_pct
+    except LogError:
+        w_u = None
+    return {"grid_substeps": m, "grid_step_s": h_s, "samples": int(n),
+            "tracking": {"e_m_pct": tr.e_m_pct, "e_rms_pct": tr.e_rms_pct,
+                         "k_star": tr.k_star, "shift_s": tr.k_star * h_s},
+            "hysteresis": {"width_pct": hysteresis_width(r, y).width_pct,
+                           "width_lag_removed_pct": hysteresis_width(
+                               np.roll(r, tr.k_star), y).width_pct,
+                           "width_x_u_pct": w_u,
+                           "width_aligned_pct": aligned_hysteresis(r, y, p)[0].width_pct}}
+
+
 # --------------------------------------------------------------------------- frequency
 
 
@@ -219,7 +283,10 @@ def run_metrics(run: Run) -> dict[str, Any]:
         tw = tracked(run)
         out["tracking"] = asdict(tw.tracking)
         out["hysteresis"] = {**hysteresis(run, tw=tw).summary(), "width_lag_removed_pct":
-                             hysteresis(run, True, tw).width_pct}
+                             hysteresis(run, True, tw).width_pct, **table_ii_widths(run, tw)}
+        stage = stage_figures(run, tw)
+        if stage is not None:
+            out["stage"] = stage
     elif kind == "noise":
         out["frequency_response"] = frequency_response(run).summary()
     elif kind == "step":

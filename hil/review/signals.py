@@ -8,7 +8,10 @@
 * Step: rise time (10-90 %), settling time (2 % band), overshoot (:func:`step_response`).
 * Hysteresis width h/H (:func:`hysteresis_width`): rising and falling branches of
   y against x averaged on a common grid of x over their overlap,
-  h = max |y_rise - y_fall|, H = max(y) - min(y).
+  h = max |y_rise - y_fall|, H = max(y) - min(y). Which x (Table II): the reference r
+  (the contract), r(t - k* Ts) (eq. 28's shift), the command u (open loop), or r shifted
+  by the branch-aligning shift (:func:`aligned_hysteresis`: the delay of the loop's tips
+  behind the reversals of r).
 
 :mod:`hil.review.metrics` applies these to a run's log. Each raises a
 :class:`~hil.errors.LogError` saying what the signal lacks.
@@ -255,6 +258,36 @@ def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresi
     big_h = float(y.max() - y.min())
     return Hysteresis(h=h, H=big_h, width_pct=100.0 * h / big_h if big_h > 0 else math.nan,
                       x_grid=centres, y_rise=yr, y_fall=yf)
+
+
+def aligned_hysteresis(x: np.ndarray, y: np.ndarray, period_samples: int,
+                       bins: int = 200) -> tuple[Hysteresis, int]:
+    """The width with x delayed by the branch-aligning shift, and that shift (samples).
+
+    The branch-aligning shift lines the loop's tips up with the reversals of x: it is
+    the delay of the turning points of y (the maximum and the minimum of y averaged
+    phase by phase over the whole periods) behind those of x, the mean of the two
+    (circular, in [0, period)). With x delayed by it, a lag alone leaves no width and
+    what remains is the width of the loop itself. It is not eq. (28)'s k* (which
+    minimises the largest tracking error) nor the shift of smallest width (which, on a
+    triangle, also cancels the hysteresis's own offset between the branches).
+    ``x`` must hold whole periods (it is rolled).
+    """
+    p = int(period_samples)
+    n = (min(x.shape[0], y.shape[0]) // p) * p
+    if p < 4 or n == 0:
+        raise LogError(f"hysteresis: need whole periods of >= 4 samples (period {p}, "
+                       f"{x.shape[0]} samples)")
+    xw = np.asarray(x[:n], dtype=np.float64)
+    yw = np.asarray(y[:n], dtype=np.float64)
+    xp = xw.reshape(-1, p).mean(axis=0)
+    yp = yw.reshape(-1, p).mean(axis=0)
+    d_max = (int(np.argmax(yp)) - int(np.argmax(xp))) % p
+    d_min = (int(np.argmin(yp)) - int(np.argmin(xp))) % p
+    # circular mean of the two delays
+    ang = np.angle(np.exp(2j * np.pi * d_max / p) + np.exp(2j * np.pi * d_min / p))
+    k = round(float(ang) / (2 * np.pi) * p) % p
+    return hysteresis_width(np.roll(xw, k), yw, bins), k
 
 
 def h1_estimate(r: np.ndarray, y: np.ndarray, fs_hz: float, band_hz: tuple[float, float],
