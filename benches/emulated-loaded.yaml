@@ -4,7 +4,7 @@
 # The virtual bus stands for no physical link (an ideal link, as the paper's
 # dSPACE board was), so the CAN link budget does not limit the loop rate.
 name: emulated-loaded
-description: loaded stage (resonance 1616 -> 1415 Hz, designs/stage-loaded.yaml) with hysteresis, noise and 16-bit converters; ideal link
+description: "loaded stage (added mass: resonance 1616 -> 1415 Hz, damping coefficient kept, designs/stage-loaded.yaml) with hysteresis, noise and 16-bit converters; ideal link"
 ts_s: 5.0e-5
 pacing: lockstep
 box:                        # the ADC/DAC box and its link (drivers/config.py, docs/drivers.md)

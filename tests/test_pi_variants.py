@@ -34,7 +34,10 @@ def test_loaded_plant_file_is_the_documented_move(plant: Plant) -> None:
     k = 1415.0 / 1616.0
     r0, r1 = variants.resonance(plant), variants.resonance(loaded)
     assert r1.natural_hz / r0.natural_hz == pytest.approx(k, rel=1e-9)
-    assert r1.zeta == pytest.approx(r0.zeta, rel=1e-9)
+    # an added mass: the damping coefficient 2 zeta w_n / (1 / m) stays, so zeta falls by k
+    assert r1.zeta == pytest.approx(r0.zeta * k, rel=1e-9)
+    c0 = -2 * r0.pole.real   # 2 zeta w_n of the monic pair = c / m; m grows by 1 / k^2
+    assert -2 * r1.pole.real == pytest.approx(c0 * k * k, rel=1e-9)
     assert loaded.dc_gain() == pytest.approx(plant.dc_gain(), rel=1e-12)
     # the real pole and the zeros stay
     assert np.min(np.abs(loaded.poles() - plant.poles()[2])) < 1e-6
@@ -44,6 +47,28 @@ def test_loaded_plant_file_is_the_documented_move(plant: Plant) -> None:
     again = variants.loaded_plant(plant)
     np.testing.assert_allclose(again.den, loaded.den, rtol=1e-12)
     np.testing.assert_allclose(again.num, loaded.num, rtol=1e-12)
+
+
+def test_gain_loss_variant_file(plant: Plant) -> None:
+    gl = load_plant(ROOT / "designs/stage-loaded-gainloss.yaml")
+    loaded = load_plant(ROOT / "designs/stage-loaded.yaml")
+    np.testing.assert_allclose(gl.den, loaded.den, rtol=1e-12)
+    assert gl.dc_gain() == pytest.approx(variants.LOADED_GAIN_LOSS * plant.dc_gain(),
+                                         rel=1e-12)
+    again = variants.loaded_plant(plant, variants.LOADED_GAIN_LOSS)
+    np.testing.assert_allclose(again.num, gl.num, rtol=1e-12)
+
+
+def test_continuous_loop_lost_near_991_hz(plant: Plant) -> None:
+    """design.md: with the added mass the continuous loop loses stability near a 991 Hz
+    resonance; checked by a second method, the loop sampled at 500 kHz without delay."""
+    args = (0.3292, 2.1721e-4, 0.3, 2800.0)
+    low = variants.lowest_stable(plant, *args, BenchTiming(5e-5), "continuous", tol=1e-4)
+    assert low["paper_hz"] == pytest.approx(991.0, abs=1.5)
+    fine = BenchTiming(2e-6, interp_order=3, compute_delay_samples=0)
+    for scale, stable in ((low["scale"] + 0.004, True), (low["scale"] - 0.004, False)):
+        cl = closed_loop(variants.move_resonance(plant, scale), *args, fine)
+        assert (cl.spectral_radius() < 1.0) == stable
 
 
 def test_lowest_stable_resonance_bracketed_by_simulation(plant: Plant) -> None:

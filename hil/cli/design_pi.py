@@ -179,7 +179,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             low = res["lowest_stable"][side]
             print(f"lowest stable resonance ({side}): {low['paper_hz']:.0f} paper-Hz "
                   f"(model {low['model_hz']:.1f} Hz, scale {low['scale']:.4f})")
-        print("paper: 1000 Hz")
+        print(f"paper: 1000 Hz; resonance moved as {res['resonance_model']}")
     return 0
 
 

@@ -12,14 +12,27 @@ off the measured stage, not off eq. (1), so none of these three equals it.
 How a resonance is moved
 ------------------------
 The paper's loaded stage has its resonance lowered from 1616 Hz to 1415 Hz
-by a load. A load adds mass, so the natural frequency falls and the damping
-ratio stays (to first order); the stage's static stiffness, hence ``G(0)``,
-does not change. :func:`move_resonance` therefore
+by a load. A load adds mass: with ``m s^2 + c s + k_s`` the natural frequency
+``sqrt(k_s / m)`` falls by ``k`` when the mass grows by ``1 / k^2``, the damping
+coefficient ``c`` stays, so the damping ratio ``c / (2 sqrt(k_s m))`` falls by
+``k`` too; the stiffness, hence ``G(0)``, does not change. :func:`move_resonance`
+(``keep="damping_coefficient"``, the default: the added-mass model)
 
-* scales the pair's natural frequency by ``k`` and keeps its damping ratio:
-  ``s^2 + 2 zeta w_n s + w_n^2  ->  s^2 + 2 zeta k w_n s + k^2 w_n^2``;
+* scales the pair's natural frequency by ``k`` and its damping ratio by ``k``:
+  ``s^2 + 2 zeta w_n s + w_n^2  ->  s^2 + 2 zeta w_n k^2 s + k^2 w_n^2``
+  (``keep="damping_ratio"``: ``s^2 + 2 zeta k w_n s + k^2 w_n^2``, the model this
+  module used before, which *raises* the predicted bandwidth);
 * keeps every other pole and every zero where it is;
-* rescales the numerator so that ``G(0)`` is unchanged.
+* rescales the numerator so that ``G(0)`` is unchanged (times ``gain``, for the
+  second loaded variant: a loss of loop gain, see :func:`loaded_plant`).
+
+With the paper's gains the continuous loop on the added-mass model loses
+stability near a 991 Hz resonance (paper Hz; the paper: "lowest allowable
+1000 Hz"). No move of the mode alone brings the bandwidth down to the paper's
+552 Hz: that needs a loss of loop gain, ``G(0) x 0.851`` for the continuous
+loop, ``x 0.8135`` for the loop sampled at 20 kHz without computation delay (the
+paper's board, ``designs/stage-loaded-gainloss.yaml``), ``x 0.757`` with one
+sample of it.
 
 The scale is the paper's *ratio*: ``k = 1415 / 1616`` (the model's 1574.36 Hz
 becomes 1378.5 Hz). Frequencies in the paper's scale ("paper Hz") are
@@ -100,8 +113,13 @@ def resonance(plant: Plant) -> Resonance:
                      peak_hz=float(f[int(np.argmax(mag))]))
 
 
-def move_resonance(plant: Plant, scale: float, name: str | None = None) -> Plant:
-    """Scale the resonance's natural frequency by ``scale``, keeping zeta and G(0).
+#: how a resonance moves: the added mass (damping coefficient kept) or the old model
+KEEPS = ("damping_coefficient", "damping_ratio")
+
+
+def move_resonance(plant: Plant, scale: float, name: str | None = None,
+                   keep: str = "damping_coefficient", gain: float = 1.0) -> Plant:
+    """Scale the resonance's natural frequency by ``scale``, keeping G(0) (times ``gain``).
 
     Parameters
     ----------
@@ -111,14 +129,29 @@ def move_resonance(plant: Plant, scale: float, name: str | None = None) -> Plant
         Ratio new / old natural frequency, > 0.
     name : str, optional
         Name of the new plant (default ``<name>-res<scale>``).
+    keep : {"damping_coefficient", "damping_ratio"}
+        ``damping_coefficient`` (default): an added mass, the damping ratio scales by
+        ``scale`` too; ``damping_ratio``: the ratio is kept.
+    gain : float
+        Factor on G(0) (1: kept), > 0.
 
     Returns
     -------
     Plant
         The moved plant, with ``variant_of`` and ``variant`` in its metadata.
+
+    Raises
+    ------
+    DesignError
+        When ``scale`` or ``gain`` is not > 0, ``keep`` is unknown, the plant has no
+        complex pole pair, or ``G(0) = 0``.
     """
     if not (scale > 0 and np.isfinite(scale)):
         raise DesignError(f"resonance scale must be > 0, got {scale!r}")
+    if not (gain > 0 and np.isfinite(gain)):
+        raise DesignError(f"gain must be > 0, got {gain!r}")
+    if keep not in KEEPS:
+        raise DesignError(f"keep: expected one of {', '.join(KEEPS)}, got {keep!r}")
     res = resonance(plant)
     poles = plant.poles()
     # remove exactly one conjugate pair (closest to res.pole) and put the moved one back
@@ -127,20 +160,24 @@ def move_resonance(plant: Plant, scale: float, name: str | None = None) -> Plant
     j_dn = int(np.argmin(np.abs(rest - np.conj(res.pole))))
     rest = np.delete(rest, j_dn)
     wn = abs(res.pole) * scale
-    pair = np.array([1.0, 2 * res.zeta * wn, wn * wn])
+    zeta = res.zeta * scale if keep == "damping_coefficient" else res.zeta
+    pair = np.array([1.0, 2 * zeta * wn, wn * wn])
     den = np.real(np.polymul(np.poly(rest), pair)) if rest.size else pair
     num = np.asarray(plant.num, dtype=float)
     g0_old = plant.dc_gain()
     g0_new = float(np.polyval(num, 0.0) / np.polyval(den, 0.0))
     if g0_new == 0.0:
         raise DesignError("plant has G(0) = 0; cannot keep the static gain")
-    num = num * (g0_old / g0_new)
+    num = num * (gain * g0_old / g0_new)
     meta = dict(plant.meta)
     meta["variant_of"] = plant.name
+    how = (f"zeta {res.zeta:.4f} -> {zeta:.4f} (added mass: damping coefficient kept)"
+           if keep == "damping_coefficient" else f"zeta {res.zeta:.4f} kept")
     meta["variant"] = (
         f"resonance natural frequency x{scale:.6g} "
-        f"({res.natural_hz:.2f} -> {res.natural_hz * scale:.2f} Hz), zeta {res.zeta:.4f} "
-        f"kept, zeros and other poles kept, G(0) kept"
+        f"({res.natural_hz:.2f} -> {res.natural_hz * scale:.2f} Hz), {how}, "
+        f"zeros and other poles kept, "
+        + ("G(0) kept" if gain == 1.0 else f"G(0) x {gain:.6g} (loss of loop gain)")
     )
     return Plant.from_coeffs(
         num, den, name=name or f"{plant.name}-res{scale:.4g}",
@@ -149,27 +186,40 @@ def move_resonance(plant: Plant, scale: float, name: str | None = None) -> Plant
     )
 
 
-def loaded_plant(plant: Plant) -> Plant:
-    """The paper's loaded stage: resonance scaled by 1415 / 1616.
+#: the second loaded variant's loss of loop gain: G(0) x this brings the -3 dB bandwidth
+#: of the paper's gains on the ideal 20 kHz bench (sampled, no computation delay: the
+#: paper's board) to the paper's loaded 552 Hz (continuous loop: x 0.851; sampled with
+#: one sample of computation delay: x 0.757)
+LOADED_GAIN_LOSS = 0.8135
+
+
+def loaded_plant(plant: Plant, gain: float = 1.0) -> Plant:
+    """The paper's loaded stage: an added mass lowering the resonance by 1415 / 1616.
 
     Parameters
     ----------
     plant : Plant
         The nominal (unloaded) plant.
+    gain : float
+        Factor on G(0): 1 (``designs/stage-loaded.yaml``), or a loss of loop gain
+        (:data:`LOADED_GAIN_LOSS`, ``designs/stage-loaded-gainloss.yaml``).
 
     Returns
     -------
     Plant
-        Named ``stage-loaded``: the resonance's natural frequency scaled by
-        ``1415 / 1616`` (Hz / Hz) with its damping ratio, the other poles, the zeros
-        and ``G(0)`` kept (see :func:`move_resonance`).
+        Named ``stage-loaded`` (``stage-loaded-gainloss`` when ``gain != 1``): the
+        resonance's natural frequency and its damping ratio scaled by ``1415 / 1616``
+        (the damping coefficient kept), the other poles and the zeros kept, ``G(0)``
+        times ``gain`` (see :func:`move_resonance`).
 
     Raises
     ------
     DesignError
         When the plant has no complex pole pair, or ``G(0) = 0``.
     """
-    return move_resonance(plant, PAPER_LOADED_HZ / PAPER_UNLOADED_HZ, name="stage-loaded")
+    return move_resonance(plant, PAPER_LOADED_HZ / PAPER_UNLOADED_HZ,
+                          name="stage-loaded" if gain == 1.0 else "stage-loaded-gainloss",
+                          gain=gain)
 
 
 # ---------------------------------------------------------------- the sweep
@@ -251,4 +301,6 @@ def resonance_sweep(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
                               for k in ("continuous", "discrete")},
             "resonance_definition": "natural frequency |p|/2pi of the most lightly damped "
                                     "pole pair; paper Hz = 1616 * scale",
+            "resonance_model": "added mass: damping coefficient kept (damping ratio x scale), "
+                               "G(0) kept",
             "nominal_model_hz": res.natural_hz}

@@ -1,0 +1,62 @@
+# The second loaded variant (added mass + loss of loop gain, reproduces the paper's 552 Hz) on the emulator, in-process on
+# python-can's virtual bus, clocked in lockstep at the paper's 20 kHz.
+# The virtual bus stands for no physical link (an ideal link, as the paper's
+# dSPACE board was), so the CAN link budget does not limit the loop rate.
+name: emulated-loaded-gainloss
+description: loaded stage with a loss of loop gain (designs/stage-loaded-gainloss.yaml; added mass, G(0) x 0.8135) with hysteresis, noise and 16-bit converters; ideal link
+ts_s: 5.0e-5
+pacing: lockstep
+box:                        # the ADC/DAC box and its link (drivers/config.py, docs/drivers.md)
+  backend: can
+  cycle: compact            # compact: the command doubles as SYNC | canopen: command, SYNC, sample
+  node_id: 1
+  can: {interface: virtual, channel: hil-bench, fd: false}
+  link: {stands_for: ideal, delay_samples: 0}   # ideal: no bus time, as the paper's dSPACE board
+  timeout_s: 0.01
+  heartbeat_timeout_s: 1.0
+  heartbeat_period_s: 0.1
+  dac: {min_v: 0.0, max_v: 10.0, bits: 16}
+  adc: {min_v: 0.0, max_v: 10.0, bits: 16}
+emulator:                   # the stage's physics (drivers/emulator, docs/emulator.md)
+  run: inprocess            # inprocess (stepped in the caller's thread) | process
+  plant: ../designs/stage-loaded-gainloss.yaml
+  seed: 1                   # sensor noise (and default fault) seed
+  ideal: false              # true: every nonlinearity and the noise off
+  truth_rate_hz: 20000.0    # the truth grid of /stage (never coarser than ts_s)
+  hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
+    enabled: true
+    model: bouc-wen         # bouc-wen | prandtl-ishlinskii
+    parameters: {alpha: 0.1, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
+    substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
+    unit_small_signal: true # small signals about any point see G (slope 1 after a reversal)
+  noise: {enabled: true, rms_nm: 2.07}                 # sensor resolution of the paper
+  dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0, slew_v_per_s: 1.0e+6}  # input-referred
+  faults:                   # for the executive's tests; the CAN node applies frame faults
+    enabled: false
+    drop_rate: 0.0
+    duplicate_rate: 0.0
+    delay_rate: 0.0
+    delay_cycles: 1
+    reorder_rate: 0.0
+    corrupt_rate: 0.0
+    heartbeat_stop_at_cycle: null
+    freeze_sensor_at_cycle: null
+limits:
+  dac_min_v: 0.0
+  dac_max_v: 10.0
+  safe_v: 0.0
+  slew_v_per_s: 2.0e+5
+  ramp_v_per_s: 1000.0
+  sensor_min_v: -0.5
+  sensor_max_v: 10.0
+  max_missing_in_row: 5
+realtime:
+  overrun_policy: warn
+  max_overruns_in_row: 10
+dpf_interp_order: 1
+loop:
+  # the paper's dSPACE board writes the DAC in the step it samples: no computation delay
+  # (a bench whose sample comes back over a link has 1, the default)
+  compute_delay_samples: 0
