@@ -34,10 +34,10 @@ emulator:                   # the stage's physics (drivers/emulator, docs/emulat
     model: bouc-wen         # bouc-wen | prandtl-ishlinskii
     parameters: {alpha: 0.1635, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
     substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
-  noise: {enabled: true, rms_nm: 2.07}                 # sensor resolution of the paper
+  noise: {enabled: true, rms_nm: 2.07}  # the paper's resolution; level: paper-table-i = 5.95 nm (docs/emulator.md)
   dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
   adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
-  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0, slew_v_per_s: 1.0e+6}  # input-referred
+  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0}   # output limits, input-referred (V)
   faults:                   # for the executive's tests; the CAN node applies frame faults
     enabled: false
     drop_rate: 0.0

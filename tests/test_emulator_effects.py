@@ -103,18 +103,15 @@ def test_adc_quantisation_and_clipping() -> None:
     assert model.status == 0
 
 
-def test_amplifier_limits_and_slew() -> None:
-    cfg = _cfg(amplifier={"min_v": 1.0, "max_v": 8.0, "slew_v_per_s": 2.0e4})   # 1 V/sample
+def test_amplifier_limits() -> None:
+    cfg = _cfg(amplifier={"min_v": 1.0, "max_v": 8.0})
     model = StageModel(cfg, TS)
     model.sample_and_apply_volts(0.0)
     assert model.input_v == 1.0 and model.status & StageStatus.AMP_SATURATED
-    seen = []
-    for _ in range(10):
-        model.sample_and_apply_volts(10.0)
-        seen.append(model.input_v)
-    assert seen[:7] == pytest.approx([2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0])
-    assert seen[-1] == 8.0
-    assert model.status & StageStatus.AMP_SATURATED
+    model.sample_and_apply_volts(10.0)          # no slew limit: at the limit at once
+    assert model.input_v == 8.0 and model.status == StageStatus.AMP_SATURATED
+    model.sample_and_apply_volts(5.0)
+    assert model.input_v == pytest.approx(5.0, abs=2e-4) and model.status == 0
     off = StageModel(cfg.with_effects(amplifier=False), TS)
     off.sample_and_apply_volts(10.0)
     assert off.input_v == 10.0 and off.status == 0

@@ -22,7 +22,8 @@ def suite(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[Pa
                     ROOT / "designs", tmp / "report", logs_root=tmp / "logs", quick=True,
                     progress=lines.append)
     assert res.report is not None and not res.failed
-    assert len(lines) == len(jobs(quick=True)) + 2 and lines[0].startswith("[ 1/")
+    assert sum(ln.startswith("[") for ln in lines) == len(jobs(quick=True))
+    assert lines[0].startswith("[ 1/") and lines[-1].startswith("done in")
     return tmp, res.report.summary, res.logs
 
 
@@ -86,3 +87,29 @@ def test_missing_design_files_are_designed_from_the_paper(tmp_path: Path) -> Non
     shipped = load_designs(ROOT / "designs", bench)[0]["pi+dpf"]
     assert pred["discrete"]["bandwidth_hz"] == pytest.approx(
         shipped.sections["predictions"]["discrete"]["bandwidth_hz"], rel=1e-6)
+
+
+def test_studies_computation_delay_and_links(suite: tuple[Path, Path, list[Path]]) -> None:
+    _, summary, _ = suite
+    s = json.loads(summary.read_text())
+    cd = s["computation_delay"]
+    assert cd["paper_board"] == 0 and cd["bench_setting"] == 0
+    # design.md: the sampled PI+DPF peak is 1.08 dB with one sample, 0.01 dB without
+    assert cd["predicted"]["1"]["pi+dpf peak_db"] == pytest.approx(1.08, abs=0.01)
+    assert cd["predicted"]["0"]["pi+dpf peak_db"] == pytest.approx(0.0055, abs=0.005)
+    for c in ("0", "1"):   # the emulated bench agrees with its prediction (2 %)
+        assert cd["emulated"][c]["pi+dpf bandwidth_hz"] == pytest.approx(
+            cd["predicted"][c]["pi+dpf bandwidth_hz"], rel=0.02)
+    links = {e["link"]: e for e in s["links"]}
+    assert list(links) == ["ideal", "canfd", "can1m"]
+    assert links["ideal"]["ts_s"] == 5e-5 and links["ideal"]["compute_delay_samples"] == 0
+    assert links["ideal"]["ts_s"] < links["canfd"]["ts_s"] < links["can1m"]["ts_s"]
+    for e in links.values():
+        j = e["joint"]
+        assert j["emulated"]["bandwidth_hz"] == pytest.approx(j["predicted"]["bandwidth_hz"],
+                                                              rel=0.02)
+        assert j["e_m_100hz_loop_pct"] is not None and j["e_m_100hz_stage_pct"] is not None
+    # a slower link costs bandwidth with the best design there
+    assert (links["can1m"]["joint"]["predicted"]["bandwidth_hz"]
+            < links["ideal"]["joint"]["predicted"]["bandwidth_hz"])
+    assert (summary.parent / "fig_links.png").exists()

@@ -25,20 +25,23 @@ def _loop(p: int, periods: int, lag: int, w: float, pp: float = 10.0):
     return x, y
 
 
-@settings(max_examples=20, deadline=None)
-@given(p=st.integers(20, 120), lag=st.integers(0, 30), w=st.floats(0.05, 3.0))
-def test_aligned_shift_recovers_lag_and_width(p: int, lag: int, w: float) -> None:
+@settings(max_examples=8, deadline=None)
+@given(p=st.integers(100, 200), j=st.integers(1, 2), extra=st.integers(0, 20))
+def test_aligned_shift_known_answer(p: int, j: int, extra: int) -> None:
+    """Branches w apart at mid-travel, meeting at the tips, lagging by ``lag``: a shift of
+    d samples moves them 2 s d together (s = the triangle's slope per sample), so the best
+    shift is lag - w / (4 s) and the aligned width is w / 2 (100 w / (2 pp) %)."""
     p *= 2
-    lag = lag % (p // 4)
+    s = 2 * 10.0 / p                 # slope per sample of a 10 p-p triangle
+    w = 4 * s * j                    # so that w / (4 s) = j whole samples
+    lag = min(j + extra, p // 4)
     x, y = _loop(p, 3, lag, w)
     hy, k = aligned_hysteresis(x, y, p)
-    assert k == lag
+    assert k == lag - j
     assert hy.H == pytest.approx(10.0, rel=1e-12)
-    assert hy.width_pct == pytest.approx(10 * w, rel=2e-3)
-    # eq. (28)'s question differs: a shift of one sample off the tips reads another width
-    if lag > 0:
-        assert hysteresis_width(np.roll(x, lag - 1), y).width_pct != pytest.approx(
-            hy.width_pct, rel=1e-3)
+    assert hy.width_pct == pytest.approx(100 * (w / 2) / 10.0, rel=1e-2)   # bins, corners
+    # eq. (28)'s shift would stop at the lag itself: the full width w
+    assert hysteresis_width(np.roll(x, lag), y).width_pct == pytest.approx(10 * w, rel=1e-2)
 
 
 def test_width_against_the_command_is_the_loop_itself() -> None:
@@ -48,4 +51,5 @@ def test_width_against_the_command_is_the_loop_itself() -> None:
     # a lag alone (no hysteresis) reads as width with x = u, none once aligned
     x, y = _loop(200, 2, 10, 0.0)
     assert hysteresis_width(x, y).width_pct > 15
-    assert aligned_hysteresis(x, y, 200)[0].width_pct == pytest.approx(0.0, abs=1e-9)
+    hy, k = aligned_hysteresis(x, y, 200)
+    assert k == 10 and hy.width_pct == pytest.approx(0.0, abs=1e-9)

@@ -16,7 +16,7 @@ at once, whatever the sub-sections say)::
       noise: {enabled: true, rms_nm: 2.07}          # or rms_v
       dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
       adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
-      amplifier: {enabled: true, min_v: 0.0, max_v: 10.0, slew_v_per_s: 1.0e+6}
+      amplifier: {enabled: true, min_v: 0.0, max_v: 10.0}
       faults: {enabled: false, drop_rate: 0.0, ...}
 
 The plant is any object with the :class:`PlantModel` shape (the bench's
@@ -134,12 +134,17 @@ class ConverterConfig:
 
 @dataclass(frozen=True)
 class AmplifierConfig:
-    """The high-voltage amplifier, referred to its input (DAC volts): limits and slew."""
+    """The high-voltage amplifier, referred to its input (DAC volts): output limits.
+
+    No slew limit: a piezo amplifier limits its output *current* into the stack's
+    capacitance (dV/dt = I/C), and with the few-uF stack and the 0.1-0.5 A of a lab
+    amplifier that is thousands of (input-referred) V/s, beyond what the paper's signals
+    ask (docs/emulator.md); the per-sample slew setting there was never binding and went.
+    """
 
     enabled: bool = True
     min_v: float = 0.0
     max_v: float = 10.0
-    slew_v_per_s: float = 1.0e6
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ computation delay (``compute_delay_samples = 1``, where the sample comes back
 over a link)::
 
     y_k  = C x_k (+ D v_{k-1})          sampled NOW, + noise, -> ADC code
-    u    = DAC(code) -> amplifier (limits) -> v = c (u - h(u))      (hysteresis)
+    u    = DAC(code) -> amplifier (output limits) -> v = c (u - h(u))  (hysteresis)
     x_{k+1} = Phi x_k + Gamma v         v held for one Ts (ZOH) from SYNC k
 
 and with none (``0``, a single-rate board that writes the DAC in the step it
@@ -51,7 +51,7 @@ class StageStatus(IntFlag):
     DAC_CLIPPED = 1        #: the command code was outside the DAC's codes
     ADC_CLIPPED = 2        #: the sensor voltage was outside the ADC's range
     AMP_SATURATED = 4      #: the amplifier clipped the command to its limits
-    AMP_SLEW_LIMITED = 8   #: the amplifier's slew rate limited the step
+    AMP_SLEW_LIMITED = 8   #: reserved (the DBC's bit): the emulator has no slew limit
     SENSOR_FROZEN = 16     #: fault knob: the sensor repeats a frozen sample
 
 
@@ -210,7 +210,6 @@ class StageModel:
         self._amp_on = amp.enabled
         self._amp_min = amp.min_v
         self._amp_max = amp.max_v
-        self._slew_step = amp.slew_v_per_s * self.ts_s
         # hysteresis
         hc = cfg.hysteresis
         self._hyst: BoucWen | PrandtlIshlinskii | None = None
@@ -345,14 +344,6 @@ class StageModel:
             elif u < self._amp_min:
                 u = self._amp_min
                 st |= StageStatus.AMP_SATURATED
-            du = u - self._u
-            lim = self._slew_step
-            if du > lim:
-                u = self._u + lim
-                st |= StageStatus.AMP_SLEW_LIMITED
-            elif du < -lim:
-                u = self._u - lim
-                st |= StageStatus.AMP_SLEW_LIMITED
         self._u = u
         v = u if self._hyst is None else self._hyst.apply(u)
         self._v = v

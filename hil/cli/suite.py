@@ -22,7 +22,7 @@ def _run(args: argparse.Namespace) -> int:
             print(msg, file=sys.stderr, flush=True)
 
     res = run_suite(bench, loaded, designs, Path(args.out), Path(args.logs), quick=args.quick,
-                    progress=progress)
+                    progress=progress, studies=not args.no_studies)
     assert res.report is not None
     import json
 
@@ -53,4 +53,6 @@ def register(sub: Any) -> None:
     p.add_argument("--quick", action="store_true", help="short runs (tests, smoke checks)")
     p.add_argument("--progress", action="store_true",
                    help="one line per run on stderr even when it is not a terminal")
+    p.add_argument("--no-studies", action="store_true",
+                   help="skip the computation-delay and link studies (hil/suite/studies.py)")
     p.set_defaults(func=_run)

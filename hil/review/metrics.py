@@ -171,7 +171,7 @@ def stage_figures(run: Run, tw: Tracked) -> dict[str, Any] | None:
         return None
     h_s = float(st["t_ns"][1] - st["t_ns"][0]) * 1e-9
     m = round(run.ts_s / h_s)
-    if m < 1 or abs(m * h_s - run.ts_s) > 1e-9 * run.ts_s:
+    if m < 1 or abs(m * h_s - run.ts_s) > 1e-3 * run.ts_s:   # times are whole ns
         return None
     t_st = st["t_ns"].astype(np.float64) * 1e-9
     t0 = float(tw.t_s[0])

@@ -127,6 +127,7 @@ def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
             row[c] = None if not sel else {
                 "width_pct": _mean([h["width_pct"] for h in sel]),
                 "width_lag_removed_pct": _mean([h["width_lag_removed_pct"] for h in sel]),
+                **{k: _mean([h.get(k) for h in sel]) for k in TABLE_II_EXTRA},
                 "runs": len(sel)}
         row["paper"] = paper.TABLE_II.get(f)
         table_ii.append(row)
@@ -165,9 +166,77 @@ def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
     steps.sort(key=lambda b: (order.get(b["case"], 9), b["run_id"]))
     timing = [{"run_id": rv.run.run_id, **rv.m["timing"]} for rv in reviewed if "timing" in rv.m]
     return {"table_i": table_i, "table_ii": table_ii, "bandwidth": bandwidth, "step": steps,
-            "timing": timing,
+            "timing": timing, "table_ii_definitions": table_ii_definitions(table_ii),
+            "stage_vs_loop": stage_vs_loop(reviewed),
             "reductions_100hz": _reductions(table_i, table_ii),
             "runs": [rv.m for rv in reviewed]}
+
+
+#: Table II widths besides the contract's and eq. (28)'s (hil.review.metrics.table_ii_widths)
+TABLE_II_EXTRA = ("width_x_u_pct", "width_aligned_pct")
+
+#: Table II definitions: name -> the width key per controller (open loop, PI, PI+DPF)
+TABLE_II_DEFINITIONS: dict[str, tuple[str, str, str]] = {
+    "x = r (contract)": ("width_pct",) * 3,
+    "x = r(t - k*Ts) (eq. 28's shift)": ("width_lag_removed_pct",) * 3,
+    "x = u": ("width_x_u_pct",) * 3,
+    "x = r, branch-aligned": ("width_aligned_pct",) * 3,
+    "mixed: x = u open loop, x = r branch-aligned closed loop":
+        ("width_x_u_pct", "width_aligned_pct", "width_aligned_pct"),
+}
+
+
+def table_ii_definitions(table_ii: list[dict[str, Any]]) -> dict[str, Any]:
+    """Each Table II definition's 100 Hz widths against the paper's, and the closest one
+    (smallest mean |ours - paper| / paper over open loop, PI and PI+DPF)."""
+    row = next((r for r in table_ii if r["freq_hz"] == 100.0), None)
+    pv = paper.TABLE_II.get(100.0) or {}
+    out: dict[str, Any] = {"rows": [], "closest": None, "closest_mean_rel_dev_pct": None}
+    if row is None:
+        return out
+    best: tuple[float, str] | None = None
+    for name, keys in TABLE_II_DEFINITIONS.items():
+        ours = [(row[c] or {}).get(k) for c, k in zip(CONTROLLER_ORDER, keys, strict=True)]
+        devs = [100.0 * abs(o - float(p)) / float(p)
+                for o, p in zip(ours, (pv.get(c) for c in CONTROLLER_ORDER), strict=True)
+                if o is not None and p is not None]
+        mean = float(np.mean(devs)) if len(devs) == len(CONTROLLER_ORDER) else None
+        out["rows"].append({"definition": name, "widths_pct": ours,
+                            "mean_rel_dev_pct": mean})
+        if mean is not None and (best is None or mean < best[0]):
+            best = (mean, name)
+    if best is not None:
+        out["closest"], out["closest_mean_rel_dev_pct"] = best[1], best[0]
+    return out
+
+
+#: /stage is shown beside /loop where they differ by more than this (relative)
+STAGE_DIFF = 0.10
+
+
+def stage_vs_loop(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
+    """e_m, e_rms and the widths on /stage (the truth grid) against /loop, per run; the
+    rows where one differs by more than 10 %."""
+    rows, compared = [], 0
+    for rv in reviewed:
+        st = rv.m.get("stage")
+        if st is None or "tracking" not in rv.m:
+            continue
+        compared += 1
+        hy = rv.m.get("hysteresis", {})
+        pairs = {"e_m_pct": (rv.m["tracking"]["e_m_pct"], st["tracking"]["e_m_pct"]),
+                 "e_rms_pct": (rv.m["tracking"]["e_rms_pct"], st["tracking"]["e_rms_pct"]),
+                 **{k: (hy.get(k), st["hysteresis"].get(k))
+                    for k in ("width_pct", "width_aligned_pct", "width_x_u_pct")}}
+        diff = {k: (b / a - 1.0 if a and b is not None else None) for k, (a, b) in pairs.items()}
+        big = any(d is not None and abs(d) > STAGE_DIFF for d in diff.values())
+        if big:
+            rows.append({"run_id": rv.run.run_id, "case": _case(rv),
+                         "freq_hz": rv.m["params"].get("freq_hz"),
+                         "loop": {k: a for k, (a, _) in pairs.items()},
+                         "stage": {k: b for k, (_, b) in pairs.items()},
+                         "grid_substeps": st["grid_substeps"]})
+    return {"compared_runs": compared, "threshold": STAGE_DIFF, "rows": rows}
 
 
 def _reductions(table_i: list[dict[str, Any]], table_ii: list[dict[str, Any]]
@@ -266,6 +335,26 @@ def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]
                 " | paper)",
                 ["f (Hz)", "open loop", "lag removed", "paper", "PI", "lag removed", "paper",
                  "PI+DPF", "lag removed", "paper"], rows))
+    defs = summary.get("table_ii_definitions") or {}
+    if defs.get("rows"):
+        closest = defs.get("closest")
+        out.append((f"Table II at 100 Hz by definition (open loop | PI | PI+DPF, paper "
+                    f"21.79 | 3.64 | 1.42 %); closest: {closest} (mean deviation "
+                    f"{_f(defs.get('closest_mean_rel_dev_pct'), 3)} %)",
+                    ["definition", "open loop %", "PI %", "PI+DPF %", "mean |dev| %"],
+                    [[d["definition"], *[_f(w) for w in d["widths_pct"]],
+                      _f(d["mean_rel_dev_pct"], 3)] for d in defs["rows"]]))
+    svl = summary.get("stage_vs_loop") or {}
+    if svl.get("compared_runs"):
+        skeys = ("e_m_pct", "e_rms_pct", "width_pct", "width_aligned_pct")
+        out.append((f"/stage (truth grid) against /loop where they differ by more than "
+                    f"{100 * svl['threshold']:.0f} % ({len(svl['rows'])} of "
+                    f"{svl['compared_runs']} periodic runs)",
+                    ["case", "f (Hz)", "e_m loop", "stage", "e_rms loop", "stage",
+                     "h/H loop", "stage", "aligned loop", "stage", "run"],
+                    [[r["case"], _f(r["freq_hz"]),
+                      *[c for k in skeys for c in (_f(r["loop"][k]), _f(r["stage"][k]))],
+                      r["run_id"]] for r in svl["rows"]]))
     out.append(("Closed-loop -3 dB bandwidth, Hz (white-noise H1)",
                 ["case", "ours", "paper", "predicted (continuous)", "predicted (discrete)",
                  "peak dB", "run"],
@@ -326,9 +415,19 @@ class ReportFiles:
     figures: list[Path]
 
 
+Table = tuple[str, list[str], list[list[str]]]
+
+
 def write_report(reviewed: Sequence[Reviewed], out: str | Path,
-                 title: str = "HIL bench review", notes: Sequence[str] = ()) -> ReportFiles:
-    """Write report.md, report.html, summary.json and the PNG figures into ``out``."""
+                 title: str = "HIL bench review", notes: Sequence[str] = (),
+                 extra_tables: Sequence[Table] = (),
+                 extra_figures: Sequence[tuple[str, bytes]] = (),
+                 extra_summary: dict[str, Any] | None = None) -> ReportFiles:
+    """Write report.md, report.html, summary.json and the PNG figures into ``out``.
+
+    ``extra_tables``, ``extra_figures`` (name, PNG) and ``extra_summary`` (merged into
+    summary.json) are what the caller computed besides the runs (the suite's studies).
+    """
     if not reviewed:
         raise LogError("report: no runs given")
     d = Path(out)
@@ -337,15 +436,15 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
     except OSError as exc:
         raise LogError(f"{d}: cannot create the report directory: {exc.strerror or exc}") \
             from None
-    summary = summarise(reviewed)
-    figs = all_figures([rv.run for rv in reviewed if "error" not in rv.m])
+    summary = {**summarise(reviewed), **(extra_summary or {})}
+    figs = [*all_figures([rv.run for rv in reviewed if "error" not in rv.m]), *extra_figures]
     fig_paths = []
     for name, png in figs:
         fp = d / f"{name}.png"
         fp.write_bytes(png)
         fig_paths.append(fp)
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    tabs = tables(summary)
+    tabs = [*tables(summary), *extra_tables]
     runs_header = ["run", "experiment", "controller", "steps", "stop", "metrics error"]
     notes = [*notes, *STATIC_NOTES]
     md = [f"# {title}", "", f"Generated {stamp} from {len(reviewed)} run log(s), "

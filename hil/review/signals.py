@@ -10,8 +10,8 @@
   y against x averaged on a common grid of x over their overlap,
   h = max |y_rise - y_fall|, H = max(y) - min(y). Which x (Table II): the reference r
   (the contract), r(t - k* Ts) (eq. 28's shift), the command u (open loop), or r shifted
-  by the branch-aligning shift (:func:`aligned_hysteresis`: the delay of the loop's tips
-  behind the reversals of r).
+  by the branch-aligning shift (:func:`aligned_hysteresis`: the delay that lines the
+  two branches up best, i.e. the smallest width).
 
 :mod:`hil.review.metrics` applies these to a run's log. Each raises a
 :class:`~hil.errors.LogError` saying what the signal lacks.
@@ -254,6 +254,9 @@ def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresi
 
     yr, yf = branch(rise), branch(fall)
     both = ~(np.isnan(yr) | np.isnan(yf))
+    if not both.any() and bins > 2:
+        # a slow loop (few samples a period): no bin holds both branches; halve the bins
+        return hysteresis_width(x, y, bins // 2)
     h = float(np.abs(yr[both] - yf[both]).max())
     big_h = float(y.max() - y.min())
     return Hysteresis(h=h, H=big_h, width_pct=100.0 * h / big_h if big_h > 0 else math.nan,
@@ -264,14 +267,15 @@ def aligned_hysteresis(x: np.ndarray, y: np.ndarray, period_samples: int,
                        bins: int = 200) -> tuple[Hysteresis, int]:
     """The width with x delayed by the branch-aligning shift, and that shift (samples).
 
-    The branch-aligning shift lines the loop's tips up with the reversals of x: it is
-    the delay of the turning points of y (the maximum and the minimum of y averaged
-    phase by phase over the whole periods) behind those of x, the mean of the two
-    (circular, in [0, period)). With x delayed by it, a lag alone leaves no width and
-    what remains is the width of the loop itself. It is not eq. (28)'s k* (which
-    minimises the largest tracking error) nor the shift of smallest width (which, on a
-    triangle, also cancels the hysteresis's own offset between the branches).
-    ``x`` must hold whole periods (it is rolled).
+    The branch-aligning shift is the delay k of x (0 .. period / 4 samples: a lag of at
+    most a quarter period) that lines the rising and falling branches of y(x(t - k)) up
+    best, i.e. gives the smallest width :func:`hysteresis_width`. It is not eq. (28)'s
+    k* (which minimises the largest tracking error). On a triangle a shift also moves
+    the two branches apart or together by the slope times the shift, so it takes off
+    part of the hysteresis's own width as well as the lag: on a loop whose branches are
+    w apart at mid-travel and meet at the tips, the aligned width is w / 2 (tested).
+    ``x`` must hold whole periods (it is rolled). Up to 64 shifts are tried exhaustively;
+    beyond, every ``kmax // 64``-th, then every shift around the best of those.
     """
     p = int(period_samples)
     n = (min(x.shape[0], y.shape[0]) // p) * p
@@ -280,14 +284,16 @@ def aligned_hysteresis(x: np.ndarray, y: np.ndarray, period_samples: int,
                        f"{x.shape[0]} samples)")
     xw = np.asarray(x[:n], dtype=np.float64)
     yw = np.asarray(y[:n], dtype=np.float64)
-    xp = xw.reshape(-1, p).mean(axis=0)
-    yp = yw.reshape(-1, p).mean(axis=0)
-    d_max = (int(np.argmax(yp)) - int(np.argmax(xp))) % p
-    d_min = (int(np.argmin(yp)) - int(np.argmin(xp))) % p
-    # circular mean of the two delays
-    ang = np.angle(np.exp(2j * np.pi * d_max / p) + np.exp(2j * np.pi * d_min / p))
-    k = round(float(ang) / (2 * np.pi) * p) % p
-    return hysteresis_width(np.roll(xw, k), yw, bins), k
+    kmax = p // 4
+    step = max(1, kmax // 64)
+    widths = {k: hysteresis_width(np.roll(xw, k), yw, bins).width_pct
+              for k in range(0, kmax + 1, step)}
+    k0 = min(widths, key=lambda k: (widths[k], k))
+    for k in range(max(0, k0 - step), min(kmax, k0 + step) + 1):
+        if k not in widths:
+            widths[k] = hysteresis_width(np.roll(xw, k), yw, bins).width_pct
+    k_best = min(widths, key=lambda k: (widths[k], k))
+    return hysteresis_width(np.roll(xw, k_best), yw, bins), k_best
 
 
 def h1_estimate(r: np.ndarray, y: np.ndarray, fs_hz: float, band_hz: tuple[float, float],

@@ -14,6 +14,11 @@ design module), runs on the bench
 records every run under one directory of ``logs/`` and writes the report
 (:mod:`hil.review.report`) from those logs alone. ``quick`` shortens the runs (fewer
 periods, shorter noise) for tests; the figures are then coarser.
+
+Then the two studies of :mod:`hil.suite.studies` (``studies=True``, the default): the
+paper comparison with 0 and with 1 sample of computation delay, and what each link
+costs (ideal 20 kHz, CAN FD, classic CAN 1 Mbit/s); their runs go under ``studies/``
+beside the suite's and their tables and figure into the same report.
 """
 
 from __future__ import annotations
@@ -86,7 +91,7 @@ def jobs(quick: bool = False) -> list[Job]:
 
 
 #: the repository's designs/ (plant files), beside the package
-REPO_DESIGNS = Path(__file__).resolve().parents[1] / "designs"
+REPO_DESIGNS = Path(__file__).resolve().parents[2] / "designs"
 
 
 def _paper_design(kind: str, design_dir: Path, bench: Bench) -> tuple[Design, str]:
@@ -129,6 +134,7 @@ class SuiteResult:
     """What the suite ran and wrote."""
 
     logs: list[Path] = field(default_factory=list)
+    study_logs: list[Path] = field(default_factory=list)
     failed: list[str] = field(default_factory=list)
     report: ReportFiles | None = None
     wall_s: float = 0.0
@@ -151,8 +157,12 @@ def _link_latest(logs: Path) -> None:
 
 def run_suite(bench_path: Path, loaded_bench_path: Path, design_dir: Path, out: Path,
               logs_root: Path = Path("logs"), quick: bool = False,
-              progress: Callable[[str], None] = _stderr) -> SuiteResult:
-    """Run every job, record it under ``logs_root/suite-<UTC>/`` and write the report."""
+              progress: Callable[[str], None] = _stderr, studies: bool = True,
+              bench_dir: Path | None = None) -> SuiteResult:
+    """Run every job, record it under ``logs_root/suite-<UTC>/`` and write the report.
+
+    ``bench_dir`` holds the link study's benches (default: the main bench's folder).
+    """
     t0 = time.perf_counter()
     bench = load_bench(bench_path)
     loaded = load_bench(loaded_bench_path)
@@ -181,9 +191,31 @@ def run_suite(bench_path: Path, loaded_bench_path: Path, design_dir: Path, out: 
              f"designs: {'; '.join(notes)}", f"logs: {logs}",
              "quick mode: short runs, coarse figures" if quick else "full durations"]
     notes += [f"stopped early: {f}" for f in res.failed]
+    reviewed = review(res.logs)
+    extra_tables: list[Any] = []
+    extra_figs: list[tuple[str, bytes]] = []
+    extra: dict[str, Any] = {}
+    if studies:
+        from hil.review.report import summarise
+        from hil.suite import studies as st
+
+        slogs = logs / "studies"
+        progress("study: computation delay 0 and 1")
+        outs = [st.delay_study(bench, designs, summarise(reviewed), slogs, quick, progress)]
+        progress("study: what each link costs")
+        outs.append(st.link_study(bench, designs, design_dir,
+                                  bench_dir or Path(bench.source).parent, slogs, quick,
+                                  progress))
+        for o in outs:
+            extra_tables += o.tables
+            extra_figs += o.figures
+            extra.update(o.data)
+            res.study_logs += o.logs
     progress(f"writing the report from {len(res.logs)} logs into {out}")
-    res.report = write_report(review(res.logs), out,
-                              title="The paper's section IV on the emulated bench", notes=notes)
+    res.report = write_report(reviewed, out,
+                              title="The paper's section IV on the emulated bench", notes=notes,
+                              extra_tables=extra_tables, extra_figures=extra_figs,
+                              extra_summary=extra)
     res.wall_s = time.perf_counter() - t0
     progress(f"done in {res.wall_s:.1f} s: {res.report.html}")
     return res

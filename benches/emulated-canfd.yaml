@@ -1,0 +1,63 @@
+# The paper's stage on the emulator, in-process on the virtual bus, which here
+# stands for a CAN FD link (1 Mbit/s arbitration, 5 Mbit/s data phase, bit rate
+# switching): the emulator holds each sample for the cycle's worst-case wire time, and
+# the link budget applies. The FD data phase shortens the frames, not the arbitration,
+# so the cycle is still far from 50 us (`hil link --bench benches/emulated-canfd.yaml`).
+name: emulated-canfd
+description: paper stage emulated behind a CAN FD link (1 Mbit/s nominal, 5 Mbit/s data, CANopen cycle)
+ts_s: 4.0e-4
+pacing: lockstep
+box:
+  backend: can
+  cycle: canopen            # COMMAND (RPDO1), SYNC, SAMPLE (TPDO1), as a CiA 401 module
+  node_id: 1
+  sync_counter: true
+  can: {interface: virtual, channel: hil-canfd, fd: true}
+  link:
+    stands_for: {kind: fd, bitrate_bps: 1000000, data_bitrate_bps: 5000000}
+    delay_samples: 0
+    max_bus_load: 0.9
+  timeout_s: 0.01
+  heartbeat_timeout_s: 1.0
+  heartbeat_period_s: 0.1
+  dac: {min_v: 0.0, max_v: 10.0, bits: 16}
+  adc: {min_v: 0.0, max_v: 10.0, bits: 16}
+emulator:                   # the stage's physics (drivers/emulator, docs/emulator.md)
+  run: inprocess
+  plant: ../designs/stage-paper.yaml
+  seed: 1                   # sensor noise (and default fault) seed
+  ideal: false              # true: every nonlinearity and the noise off
+  hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
+    enabled: true
+    model: bouc-wen         # bouc-wen | prandtl-ishlinskii
+    parameters: {alpha: 0.1635, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
+    substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
+  noise: {enabled: true, rms_nm: 2.07}  # the paper's resolution; level: paper-table-i = 5.95 nm (docs/emulator.md)
+  dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
+  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0}   # output limits, input-referred (V)
+  faults:                   # for the executive's tests; the CAN node applies frame faults
+    enabled: false
+    drop_rate: 0.0
+    duplicate_rate: 0.0
+    delay_rate: 0.0
+    delay_cycles: 1
+    reorder_rate: 0.0
+    corrupt_rate: 0.0
+    heartbeat_stop_at_cycle: null
+    freeze_sensor_at_cycle: null
+limits:
+  dac_min_v: 0.0
+  dac_max_v: 10.0
+  safe_v: 0.0
+  slew_v_per_s: 2.0e+5
+  ramp_v_per_s: 1000.0
+  sensor_min_v: -0.5
+  sensor_max_v: 10.0
+  max_missing_in_row: 5
+realtime:
+  overrun_policy: warn
+  max_overruns_in_row: 10
+dpf_interp_order: 1
+loop:
+  compute_delay_samples: 1  # the sample comes back over the link: u_k at SYNC k+1

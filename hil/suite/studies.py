@@ -1,0 +1,405 @@
+"""The suite's two studies beside the paper's section IV: the computation delay, and
+what each link costs.
+
+* **Computation delay** (``loop.compute_delay_samples``): the paper's figures against
+  the design module's prediction and the emulated bench with 0 samples (a single-rate
+  board that writes the DAC in the step it samples: the paper's dSPACE DS1103) and with 1
+  (the sample comes back over a link). The main suite runs on the bench as given; this
+  study adds the runs with the other setting, on a copy of the bench.
+* **Links**: one bench per link: the ideal 20 kHz link (the given bench), CAN FD and
+  classic CAN 1 Mbit/s, each at the fastest Ts its link budget allows with a whole
+  number of samples in the 100 Hz period (so that every metric, /stage included, sees
+  whole periods). Per link: the best design the joint design finds at that Ts (a
+  design file ``designs/joint-link-<link>.yaml`` made for that Ts, or designed here),
+  its predicted and emulated -3 dB and +/-1 dB bandwidths, e_m of a 100 Hz triangle on
+  /loop and on /stage, and the same for the paper's gains where they are stable.
+
+Every emulated figure comes from a run's log (reviewed like the suite's runs).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drivers.linkbudget import budget
+from hil import paper_values, yamlio
+from hil.design.designfile import Design, load_design
+from hil.design.joint import JointSpec, joint_design
+from hil.design.locus import bandwidth
+from hil.design.plant import Plant, load_plant
+from hil.design.predict_dt import (
+    BenchTiming,
+    closed_loop,
+    discrete_model,
+    loop_predictions,
+    predict_discrete,
+)
+from hil.loop import executive, experiments
+from hil.loop.bench import Bench, load_bench
+from hil.loop.boxconfig import box_config
+from hil.review.metrics import frequency_response
+from hil.review.report import Reviewed, Table, review
+from hil.review.signals import best_shift
+
+#: the period the link's Ts must divide: the 100 Hz triangle's, s
+T100_S = 0.01
+
+Progress = Callable[[str], None]
+
+
+# ---------------------------------------------------------------- benches
+def _absolute_plant(raw: dict[str, Any], source: str) -> dict[str, Any]:
+    out = dict(raw)
+    if isinstance(out.get("emulator"), dict):
+        emu = dict(out["emulator"])
+        emu["plant"] = str((Path(source).parent / str(emu["plant"])).resolve())
+        out["emulator"] = emu
+    return out
+
+
+def derived_bench(base: Bench, out_dir: Path, name: str, ts_s: float | None = None,
+                  compute_delay_samples: int | None = None) -> Bench:
+    """A copy of ``base`` with another Ts or computation delay, written to
+    ``out_dir/<name>.yaml`` (the run's log attaches that file) and loaded."""
+    raw = _absolute_plant(base.raw, base.source)
+    raw["name"] = name
+    if ts_s is not None:
+        raw["ts_s"] = float(ts_s)
+    if compute_delay_samples is not None:
+        raw["loop"] = {**(raw.get("loop") or {}), "compute_delay_samples": compute_delay_samples}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    p = out_dir / f"{name}.yaml"
+    p.write_text(yamlio.dump(raw), encoding="utf-8")
+    return load_bench(p)
+
+
+def fastest_ts(bench: Bench) -> float:
+    """The fastest Ts the bench's link budget allows with a whole number of samples in
+    10 ms (the 100 Hz period); the bench's own Ts on an ideal link."""
+    b = budget(box_config(bench), bench.ts_s)
+    if b.max_rate_hz is None:
+        return bench.ts_s
+    n = math.floor(T100_S * b.max_rate_hz + 1e-9)
+    return T100_S / n
+
+
+# ---------------------------------------------------------------- helpers
+def linear_em(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
+              timing: BenchTiming, freq_hz: float = 100.0) -> float | None:
+    """e_m (%) of a triangle tracked by the linear sampled loop, best shift (eqs. 26-28);
+    None when the period is not a whole number of samples or the loop is unstable."""
+    p = 1.0 / (freq_hz * timing.ts_s)
+    if abs(p - round(p)) > 1e-6:
+        return None
+    cl = closed_loop(plant, g, tau_s, kp, ki, timing)
+    if cl.spectral_radius() >= 1.0:
+        return None
+    n = round(p)
+    ph = (np.arange(12 * n) % n) / n
+    r = np.where(ph < 0.5, 2 * ph, 2 - 2 * ph)
+    y = cl.simulate(r)
+    return best_shift(r[-4 * n:], y[-4 * n:], n).e_m_pct
+
+
+def flat_band_hz(f_hz: np.ndarray, mag_db: np.ndarray, tol_db: float = 1.0) -> float | None:
+    """First frequency where |T| leaves +/- ``tol_db`` of 0 dB (linear in dB between
+    points); None if it never does on the grid."""
+    out = np.flatnonzero(np.abs(mag_db) > tol_db)
+    if out.size == 0:
+        return None
+    j = int(out[0])
+    if j == 0:
+        return float(f_hz[0])
+    lvl = tol_db if mag_db[j] > 0 else -tol_db
+    m1, m2 = mag_db[j - 1], mag_db[j]
+    return float(f_hz[j - 1] + (lvl - m1) * (f_hz[j] - f_hz[j - 1]) / (m2 - m1))
+
+
+def predicted_bands(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
+                    timing: BenchTiming) -> dict[str, Any]:
+    """Predicted -3 dB and +/-1 dB bandwidths (Hz), peak and stability of the sampled loop."""
+    model = discrete_model(plant, g, tau_s, timing)
+    w = model.w_grid
+    mag = 20 * np.log10(np.maximum(np.abs(model.closed(kp, ki, w)), 1e-300))
+    stable = closed_loop(plant, g, tau_s, kp, ki, timing).spectral_radius() < 1.0
+    return {"bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
+            "flat_1db_hz": flat_band_hz(w / (2 * np.pi), mag), "peak_db": float(mag.max()),
+            "stable": bool(stable)}
+
+
+def measured_bands(rv: Reviewed) -> dict[str, Any]:
+    """-3 dB and +/-1 dB bandwidths (Hz) of a noise run, from its log."""
+    fr = frequency_response(rv.run)
+    lo, hi = fr.band_hz
+    sel = (fr.f_hz >= lo) & (fr.f_hz <= hi) & (fr.f_hz > 0)
+    mag = 20 * np.log10(np.maximum(np.abs(fr.h[sel]), 1e-300) / fr.ref_gain)
+    return {"bandwidth_hz": fr.bandwidth_hz, "flat_1db_hz": flat_band_hz(fr.f_hz[sel], mag)}
+
+
+def _gains(d: Design) -> tuple[float, float, float, float]:
+    return d.g, d.tau_s, d.kp, d.ki
+
+
+def _run(bench: Bench, design: Design, name: str, params: dict[str, Any], controller: str,
+         logs: Path, progress: Progress, label: str) -> Reviewed:
+    exp = experiments.make(name, params)
+    rr = executive.run(bench, design, exp, controller, logs_dir=logs, seed=1)
+    progress(f"  {label}: {name} {controller} on {bench.name}: {rr.stop_reason}")
+    return review([rr.path])[0]
+
+
+def _noise(quick: bool, ts_s: float = 5e-5) -> dict[str, Any]:
+    """White noise up to 5 kHz, or up to 0.8 x Nyquist on a slower loop; as many samples
+    on a slow loop as on the 20 kHz one (12 000 quick, 80 000 full)."""
+    dur = max(0.6, 12_000 * ts_s) if quick else max(4.0, 80_000 * ts_s)
+    return {"duration_s": dur, "band_hz": [1.0, min(5000.0, 0.4 / ts_s)]}
+
+
+def _tri(quick: bool) -> dict[str, Any]:
+    return {"freq_hz": 100.0, "cycles": 2 if quick else 10, "settle_cycles": 1 if quick else 2}
+
+
+def _em(rv: Reviewed) -> tuple[float | None, float | None]:
+    m = rv.m
+    loop = m.get("tracking", {}).get("e_m_pct")
+    st = (m.get("stage") or {}).get("tracking", {}).get("e_m_pct")
+    return loop, st
+
+
+# ---------------------------------------------------------------- computation delay
+@dataclass
+class StudyOut:
+    """A study's tables, figures (name, PNG), JSON and the logs it wrote."""
+
+    tables: list[Table]
+    figures: list[tuple[str, bytes]]
+    data: dict[str, Any]
+    logs: list[Path]
+
+
+def delay_study(bench: Bench, designs: dict[str, Design], main: dict[str, Any], logs: Path,
+                quick: bool, progress: Progress) -> StudyOut:
+    """The paper comparison with 0 and with 1 sample of computation delay.
+
+    ``main`` is the main suite's summary (the runs on ``bench`` itself).
+    """
+    own = bench.compute_delay_samples
+    other = 1 - own
+    ob = derived_bench(bench, logs, f"{bench.name}-delay{other}", compute_delay_samples=other)
+    emu: dict[int, dict[str, float | None]] = {own: _from_main(main), other: {}}
+    out_logs: list[Path] = []
+    for ctl in ("pi", "pi+dpf"):
+        d = designs[ctl]
+        runs = [("bandwidth", _noise(quick)), ("step", {}), ("triangle", _tri(quick))]
+        for name, params in runs:
+            rv = _run(ob, d, name, params, ctl, logs, progress, f"delay {other}")
+            out_logs.append(rv.run.path)
+            if name == "bandwidth" and "frequency_response" in rv.m:
+                emu[other][f"{ctl} bandwidth_hz"] = rv.m["frequency_response"]["bandwidth_hz"]
+            elif name == "step" and "step" in rv.m:
+                for k in ("rise_s", "settling_s", "overshoot_pct"):
+                    emu[other][f"{ctl} {k}"] = rv.m["step"][k]
+            elif name == "triangle" and "tracking" in rv.m:
+                emu[other][f"{ctl} e_m_100hz_pct"] = rv.m["tracking"]["e_m_pct"]
+    pred: dict[int, dict[str, float | None]] = {}
+    for c in (0, 1):
+        t = BenchTiming(bench.ts_s, bench.dpf_interp_order, bench.timing().link_delay_samples, c)
+        pred[c] = {}
+        for ctl in ("pi", "pi+dpf"):
+            d = designs[ctl]
+            p = predict_discrete(d.plant, *_gains(d), t)
+            pred[c][f"{ctl} bandwidth_hz"] = p["bandwidth_hz"]
+            pred[c][f"{ctl} peak_db"] = p["peak_db"]
+            for k in ("rise_s", "settling_s", "overshoot_pct"):
+                pred[c][f"{ctl} {k}"] = p[k]
+            pred[c][f"{ctl} e_m_100hz_pct"] = linear_em(d.plant, *_gains(d), t)
+    paper = {"pi bandwidth_hz": paper_values.BANDWIDTH_HZ["pi"],
+             "pi+dpf bandwidth_hz": paper_values.BANDWIDTH_HZ["pi+dpf"],
+             "pi rise_s": paper_values.STEP["pi"]["rise_s"],
+             "pi settling_s": paper_values.STEP["pi"]["settling_s"],
+             "pi+dpf rise_s": paper_values.STEP["pi+dpf"]["rise_s"],
+             "pi+dpf settling_s": paper_values.STEP["pi+dpf"]["settling_s"],
+             "pi e_m_100hz_pct": paper_values.TABLE_I[100.0]["pi"][0],
+             "pi+dpf e_m_100hz_pct": paper_values.TABLE_I[100.0]["pi+dpf"][0]}
+    keys = ["pi bandwidth_hz", "pi+dpf bandwidth_hz", "pi+dpf peak_db", "pi rise_s",
+            "pi settling_s", "pi+dpf rise_s", "pi+dpf settling_s", "pi+dpf overshoot_pct",
+            "pi e_m_100hz_pct", "pi+dpf e_m_100hz_pct"]
+    rows, closer = [], {0: 0, 1: 0}
+    for k in keys:
+        pv = paper.get(k)
+        best = None
+        if pv is not None and emu[0].get(k) is not None and emu[1].get(k) is not None:
+            d0, d1 = abs(float(emu[0][k]) - pv), abs(float(emu[1][k]) - pv)  # type: ignore[arg-type]
+            best = 0 if d0 <= d1 else 1
+            closer[best] += 1
+        scale = 1e3 if k.endswith("_s") else 1.0
+        rows.append([k.replace("_s", " ms") if k.endswith("_s") else k,
+                     _f(pv, scale), _f(pred[0][k], scale), _f(emu[0].get(k), scale),
+                     _f(pred[1][k], scale), _f(emu[1].get(k), scale),
+                     "-" if best is None else str(best)])
+    verdict = (f"The paper's board (dSPACE DS1103, a single-rate model: the DAC is written in "
+               f"the step that samples) corresponds to compute_delay_samples = 0; this bench "
+               f"runs with {own}. Emulated figures closer to the paper: {closer[0]} with 0, "
+               f"{closer[1]} with 1 sample.")
+    title = ("Computation delay: the paper against the bench with 0 and 1 sample "
+             "(predicted = design module, emulated = runs) — " + verdict)
+    table: Table = (title, ["figure", "paper", "predicted 0", "emulated 0", "predicted 1",
+                            "emulated 1", "closer"], rows)
+    return StudyOut([table], [], {"computation_delay": {
+        "bench_setting": own, "paper_board": 0, "predicted": pred, "emulated": emu,
+        "paper": paper, "closer_count": closer, "verdict": verdict}}, out_logs)
+
+
+def _from_main(s: dict[str, Any]) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    for b in s.get("bandwidth", []):
+        if b["case"] in ("pi", "pi+dpf"):
+            out[f"{b['case']} bandwidth_hz"] = b["bandwidth_hz"]
+    for st in s.get("step", []):
+        if st["case"] in ("pi", "pi+dpf"):
+            for k in ("rise_s", "settling_s", "overshoot_pct"):
+                out[f"{st['case']} {k}"] = st[k]
+    for r in s.get("table_i", []):
+        if r["freq_hz"] == 100.0:
+            for c in ("pi", "pi+dpf"):
+                if r.get(c):
+                    out[f"{c} e_m_100hz_pct"] = r[c]["e_m_pct"]
+    return out
+
+
+def _f(v: Any, scale: float = 1.0) -> str:
+    if v is None:
+        return "-"
+    return f"{float(v) * scale:.4g}"
+
+
+# ---------------------------------------------------------------- links
+#: (key, label, bench file in benches/ or None for the suite's own bench)
+LINKS: tuple[tuple[str, str, str | None], ...] = (
+    ("ideal", "ideal link, 20 kHz (the paper's board)", None),
+    ("canfd", "CAN FD 1/5 Mbit/s", "emulated-canfd.yaml"),
+    ("can1m", "classic CAN 1 Mbit/s", "emulated-can1m.yaml"),
+)
+
+
+def link_design(key: str, bench: Bench, design_dir: Path, loaded: Plant, logs: Path,
+                quick: bool, progress: Progress) -> tuple[Design, str]:
+    """The joint design for the link's bench: ``design_dir/joint-link-<key>.yaml`` when it
+    was made for that Ts and computation delay, else designed here (and saved in ``logs``)."""
+    t = bench.timing()
+    p = design_dir / f"joint-link-{key}.yaml"
+    if p.exists():
+        d = load_design(p)
+        pb = (d.sections.get("predictions") or {}).get("bench") or {}
+        if (math.isclose(float(pb.get("ts_s", 0.0)), t.ts_s, rel_tol=1e-9)
+                and pb.get("compute_delay_samples") == t.compute_delay_samples):
+            return d, str(p)
+    plant = load_plant(Path(str(bench.emulator["plant"])) if bench.emulator else
+                       design_dir / "stage-paper.yaml")
+    spec = (JointSpec(grid=(4, 4), starts=1, max_evals=12) if quick else JointSpec())
+    progress(f"  joint design for {key} at Ts = {t.ts_s * 1e6:.2f} us "
+             f"({'quick' if quick else 'full'} search)")
+    res = joint_design([plant, loaded], t, spec, baseline=paper_values.GAINS["pi+dpf"])
+    sections: dict[str, Any] = {
+        "dpf": {"tau_s": res.tau_s, "g": res.g},
+        "pi": {"kp": res.kp, "ki": res.ki, "chosen_by": "joint", "model": "discrete"},
+        "joint": {"bandwidth_hz": res.bandwidth_hz, "evaluations": res.evaluations,
+                  "seconds": res.seconds, "plants": [plant.name, loaded.name],
+                  "quick": quick},
+    }
+    sections["predictions"] = loop_predictions(plant, res.g, res.tau_s, res.kp, res.ki, t,
+                                               bench.source)
+    d = Design(plant=plant, sections=sections, source=str(logs / f"joint-link-{key}.yaml"))
+    d.save(logs / f"joint-link-{key}.yaml")
+    return d, f"designed here ({logs / f'joint-link-{key}.yaml'})"
+
+
+def link_study(bench: Bench, designs: dict[str, Design], design_dir: Path, bench_dir: Path,
+               logs: Path, quick: bool, progress: Progress) -> StudyOut:
+    """One bench per link, the best design at its fastest Ts and the paper's gains."""
+    loaded = load_plant(design_dir / "stage-loaded.yaml"
+                        if (design_dir / "stage-loaded.yaml").exists()
+                        else Path(__file__).resolve().parents[2] / "designs/stage-loaded.yaml")
+    rows_out: list[dict[str, Any]] = []
+    out_logs: list[Path] = []
+    for key, label, fname in LINKS:
+        base = bench if fname is None else load_bench(bench_dir / fname)
+        ts = fastest_ts(base)
+        lb = derived_bench(base, logs, f"link-{key}", ts_s=ts)
+        jd, where = link_design(key, lb, design_dir, loaded, logs, quick, progress)
+        entry: dict[str, Any] = {"link": key, "label": label, "ts_s": ts,
+                                 "compute_delay_samples": lb.compute_delay_samples,
+                                 "design_from": where}
+        for who, d in (("joint", jd), ("paper", designs["pi+dpf"])):
+            pb = predicted_bands(d.plant, *_gains(d), lb.timing())
+            fig: dict[str, Any] = {"gains": dict(zip(("g", "tau_s", "kp", "ki"), _gains(d),
+                                                     strict=True)),
+                                   "predicted": pb}
+            if pb["stable"]:
+                rv = _run(lb, d, "bandwidth", _noise(quick, ts), "pi+dpf", logs, progress, key)
+                out_logs.append(rv.run.path)
+                fig["emulated"] = measured_bands(rv) if "error" not in rv.m else {}
+                rv = _run(lb, d, "triangle", _tri(quick), "pi+dpf", logs, progress, key)
+                out_logs.append(rv.run.path)
+                em_loop, em_stage = _em(rv)
+                fig["e_m_100hz_loop_pct"], fig["e_m_100hz_stage_pct"] = em_loop, em_stage
+            entry[who] = fig
+        rows_out.append(entry)
+    rows = []
+    for e in rows_out:
+        for who in ("joint", "paper"):
+            f = e[who]
+            em = f.get("emulated", {})
+            rows.append([e["label"], f"{e['ts_s'] * 1e6:.2f}", str(e["compute_delay_samples"]),
+                         who, _f(f["predicted"]["bandwidth_hz"]), _f(em.get("bandwidth_hz")),
+                         _f(f["predicted"]["flat_1db_hz"]), _f(em.get("flat_1db_hz")),
+                         _f(f.get("e_m_100hz_loop_pct")), _f(f.get("e_m_100hz_stage_pct")),
+                         "stable" if f["predicted"]["stable"] else "UNSTABLE (not run)"])
+    table: Table = ("What each link costs: the best design at the link's fastest Ts "
+                    "(joint design) and the paper's PI+DPF gains",
+                    ["link", "Ts us", "compute delay", "design", "-3 dB predicted Hz",
+                     "emulated", "+/-1 dB predicted Hz", "emulated", "e_m 100 Hz /loop %",
+                     "/stage %", "paper's gains"], rows)
+    return StudyOut([table], [("fig_links", _link_figure(rows_out))], {"links": rows_out},
+                    out_logs)
+
+
+def _link_figure(rows: list[dict[str, Any]]) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+    ts = [e["ts_s"] * 1e6 for e in rows]
+    for who, mk in (("joint", "o-"), ("paper", "s--")):
+        bw = [e[who]["predicted"]["bandwidth_hz"] if e[who]["predicted"]["stable"] else np.nan
+              for e in rows]
+        bwe = [(e[who].get("emulated") or {}).get("bandwidth_hz") or np.nan for e in rows]
+        a1.plot(ts, bw, mk, label=f"{who}: predicted -3 dB")
+        a1.plot(ts, bwe, mk[0], mfc="none", ms=10, label=f"{who}: emulated -3 dB")
+        a2.plot(ts, [e[who].get("e_m_100hz_loop_pct") or np.nan for e in rows], mk,
+                label=f"{who}: /loop")
+        a2.plot(ts, [e[who].get("e_m_100hz_stage_pct") or np.nan for e in rows], mk[0],
+                mfc="none", ms=10, label=f"{who}: /stage")
+    for e, t in zip(rows, ts, strict=True):
+        a1.annotate(e["link"], (t, 0), textcoords="offset points", xytext=(0, 5),
+                    xycoords=("data", "axes fraction"), ha="center", fontsize=8)
+    a1.set(xlabel="Ts (us)", ylabel="bandwidth (Hz)", title="-3 dB bandwidth against Ts")
+    a2.set(xlabel="Ts (us)", ylabel="e_m (%)", title="e_m of a 100 Hz triangle against Ts")
+    for a in (a1, a2):
+        a.set_xscale("log")
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return buf.getvalue()
