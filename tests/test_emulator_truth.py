@@ -119,3 +119,18 @@ def test_stage_channel_whatever_the_ts(tmp_path: Path) -> None:
     err = np.abs(st["y"][: 4 * n: 4] - r.col("y")[:n])
     assert err.max() <= 0.5 * lsb + 1e-12
     np.testing.assert_allclose(st["y_um"], st["y"] / 0.148)
+
+
+def test_noise_level_the_paper_rows_imply(tmp_path: Path) -> None:
+    """``noise.level: paper-table-i`` is 5.95 nm rms (docs/emulator.md), measured on the
+    samples against the noise-free truth."""
+    b = bench(tmp_path, emulator={"noise": {"level": "paper-table-i", "rms_nm": None},
+                                  "hysteresis": {"enabled": False}})
+    cfg = emulator_config_from_bench(b)
+    assert cfg.noise.rms_v == pytest.approx(5.95e-3 * 0.148, rel=1e-12)
+    st = StageModel(cfg, 5e-5, record_truth=True)
+    ys = np.array([st.sample_and_apply_volts(3.0) for _ in range(20000)])
+    _, truth = st.drain_truth()
+    n = min(ys.size, truth.size) - 1000
+    err_nm = (ys[1000:1000 + n] - truth[1000:1000 + n]) / 0.148 * 1e3
+    assert float(np.std(err_nm)) == pytest.approx(5.95, rel=0.03)

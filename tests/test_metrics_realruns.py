@@ -83,4 +83,4 @@ def test_emulated_loop_matches_the_discrete_prediction(tmp_path: Path) -> None:
                       logs_dir=tmp_path)
         fr = run_metrics(read_run(res.path))["frequency_response"]
         pred = design.sections["predictions"]["discrete"]["bandwidth_hz"]
-        assert fr["bandwidth_hz"] == pytest.approx(pred, rel=0.03), name
+        assert fr["bandwidth_hz"] == pytest.approx(pred, rel=0.02), name
