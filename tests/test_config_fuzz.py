@@ -169,7 +169,7 @@ def _check_bench(b: Bench, data: Any) -> None:
     if b.emulator is not None:
         assert b.emulator.get("run", "inprocess") in ("inprocess", "process")
         ecfg = emulator_config_from_bench(b)
-        nums = [ecfg.noise.rms_v, ecfg.amplifier.slew_v_per_s, ecfg.dac.min_v, ecfg.dac.max_v,
+        nums = [ecfg.noise.rms_v, ecfg.truth_rate_hz, ecfg.dac.min_v, ecfg.dac.max_v,
                 *[float(x) for x in ecfg.plant.num], *[float(x) for x in ecfg.plant.den]]
         assert all(math.isfinite(x) for x in nums)
 
