@@ -5,7 +5,7 @@
 # so the cycle is still far from 50 us (`hil link --bench benches/emulated-canfd.yaml`).
 name: emulated-canfd
 description: paper stage emulated behind a CAN FD link (1 Mbit/s nominal, 5 Mbit/s data, CANopen cycle)
-ts_s: 4.0e-4
+ts_s: 1.6e-4                 # 6.25 kHz: the cycle is 141.4 us on the wire, max 6.36 kHz at 90 % load
 pacing: lockstep
 box:
   backend: can
