@@ -23,16 +23,17 @@ emulator:                   # the stage's physics (drivers/emulator, docs/emulat
   plant: ../designs/stage-paper.yaml
   seed: 1                   # sensor noise (and default fault) seed
   ideal: false              # true: every nonlinearity and the noise off
+  truth_rate_hz: 20000.0    # the truth grid of /stage (never coarser than ts_s)
   hysteresis:               # at the input; calibrated: h/H ~ 21.8 % at 100 Hz open loop
     enabled: true
     model: bouc-wen         # bouc-wen | prandtl-ishlinskii
     parameters: {alpha: 0.1, beta: 0.1, gamma: 0.1}   # alpha [-], beta, gamma [1/V]
     substeps: 0             # 0: exact per DAC jump; N: N RK4 sub-steps per jump
     unit_small_signal: true # small signals about any point see G (slope 1 after a reversal)
-  noise: {enabled: true, rms_nm: 2.07}                 # sensor resolution of the paper
+  noise: {enabled: true, rms_nm: 2.07}  # the paper's resolution; level: paper-table-i = 5.95 nm (docs/emulator.md)
   dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
   adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
-  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0, slew_v_per_s: 1.0e+6}  # input-referred
+  amplifier: {enabled: true, min_v: 0.0, max_v: 10.0}   # output limits, input-referred (V)
   faults:                   # for the executive's tests; the CAN node applies frame faults
     enabled: false
     drop_rate: 0.0
@@ -56,3 +57,7 @@ realtime:
   overrun_policy: warn
   max_overruns_in_row: 10
 dpf_interp_order: 1
+loop:
+  # the paper's dSPACE board writes the DAC in the step it samples: no computation delay
+  # (a bench whose sample comes back over a link has 1, the default)
+  compute_delay_samples: 0

@@ -48,7 +48,9 @@ def _log(path: Path) -> tuple[dict[str, dict[str, str]], list[dict[str, Any]], i
 ])
 def test_unsafe_designs_are_refused(tmp_path: Path, label: str, kp: float, ki: float,
                                     ts_s: float, why: str) -> None:
-    b = bench(tmp_path, ts_s=ts_s)
+    # one sample of computation delay, as over a link (PM 24.8 deg at 200 us; with none the
+    # paper's gains keep more than 30 deg there)
+    b = bench(tmp_path, ts_s=ts_s, loop={"compute_delay_samples": 1})
     d = paper_design(kp=kp, ki=ki)
     NeverOpened.opened = False
     res = run(b, d, make("step", {}), "pi+dpf", out=tmp_path / "no.mcap", box=NeverOpened())
@@ -86,7 +88,7 @@ def test_the_paper_design_passes_and_margins_are_the_benchs(tmp_path: Path) -> N
 
 
 def test_force_runs_and_is_recorded(tmp_path: Path) -> None:
-    b = bench(tmp_path, ts_s=2e-4)                   # paper gains: PM 25 deg < 30
+    b = bench(tmp_path, ts_s=2e-4, loop={"compute_delay_samples": 1})  # PM 25 deg < 30
     res = run(b, paper_design(), make("hold", {"duration_s": 0.02}), "pi+dpf",
               out=tmp_path / "forced.mcap", force=True)
     assert res.exit_code == 0 and res.steps > 0

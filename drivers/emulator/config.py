@@ -10,12 +10,13 @@ at once, whatever the sub-sections say)::
       plant: ../designs/stage-paper.yaml   # relative to the bench file
       seed: 1
       ideal: false
+      truth_rate_hz: 20000.0      # the truth grid (/stage): step Ts / ceil(Ts * rate)
       hysteresis: {enabled: true, model: bouc-wen, substeps: 0, unit_small_signal: true,
                    parameters: {alpha: 0.1, beta: 0.1, gamma: 0.1}}
       noise: {enabled: true, rms_nm: 2.07}          # or rms_v
       dac: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
       adc: {enabled: true, bits: 16, min_v: 0.0, max_v: 10.0}
-      amplifier: {enabled: true, min_v: 0.0, max_v: 10.0, slew_v_per_s: 1.0e+6}
+      amplifier: {enabled: true, min_v: 0.0, max_v: 10.0}
       faults: {enabled: false, drop_rate: 0.0, ...}
 
 The plant is any object with the :class:`PlantModel` shape (the bench's
@@ -38,6 +39,9 @@ RUN_MODES = ("inprocess", "process")
 #: the effects that can be switched on and off by name
 EFFECTS = ("hysteresis", "noise", "dac", "adc", "amplifier", "faults")
 HYSTERESIS_MODELS = ("bouc-wen", "prandtl-ishlinskii")
+
+#: default rate of the truth grid (the paper's 20 kHz), Hz
+DEFAULT_TRUTH_RATE_HZ = 20_000.0
 
 #: paper: strain-gauge sensor resolution, nm (taken as the rms sensor noise)
 PAPER_RESOLUTION_NM = 2.07
@@ -130,12 +134,17 @@ class ConverterConfig:
 
 @dataclass(frozen=True)
 class AmplifierConfig:
-    """The high-voltage amplifier, referred to its input (DAC volts): limits and slew."""
+    """The high-voltage amplifier, referred to its input (DAC volts): output limits.
+
+    No slew limit: a piezo amplifier limits its output *current* into the stack's
+    capacitance (dV/dt = I/C), and with the few-uF stack and the 0.1-0.5 A of a lab
+    amplifier that is thousands of (input-referred) V/s, beyond what the paper's signals
+    ask (docs/emulator.md); the per-sample slew setting there was never binding and went.
+    """
 
     enabled: bool = True
     min_v: float = 0.0
     max_v: float = 10.0
-    slew_v_per_s: float = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -180,6 +189,8 @@ class EmulatorConfig:
     run: str = "inprocess"
     seed: int = 0
     ideal: bool = False
+    #: rate of the truth grid the plant is integrated on (never coarser than Ts), Hz
+    truth_rate_hz: float = DEFAULT_TRUTH_RATE_HZ
     hysteresis: HysteresisConfig = field(default_factory=HysteresisConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     dac: ConverterConfig = field(default_factory=ConverterConfig)

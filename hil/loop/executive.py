@@ -9,6 +9,8 @@ finish the log; return a :class:`RunResult`.
 One step k (the loop timing convention of the contracts)::
 
     sample = box.cycle(k, u_{k-1})   # SYNC k applies u_{k-1}, samples y_k
+                                     # (loop.compute_delay_samples 0: the emulated board
+                                     # held u_{k-1} from SYNC k-1, no computation delay)
     u_k = limits(controller(r_k, y_k))
     record /loop (k, r_k, y_k, e_k, u_pi, u_dpf, u_k, ...), /timing (real time)
 
@@ -60,7 +62,7 @@ from hil.log.schema import LoopFlags
 from hil.loop import pacing, stops
 from hil.loop.bench import Bench
 from hil.loop.boxconfig import box_config
-from hil.loop.boxes import open_box
+from hil.loop.boxes import open_box, truth_source
 from hil.loop.controllers import Controller, make_controller
 from hil.loop.experiments import BLOCK_STEPS, Experiment
 from hil.loop.preflight import Preflight, preflight
@@ -406,6 +408,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
     mono = time.monotonic_ns
     sleep = time.sleep
     sleep_min, sleep_margin = pacing.SLEEP_MIN_NS, pacing.SLEEP_MARGIN_NS
+    truth = truth_source(box)       # the emulated stage between samples (/stage), if in-process
+    truth_m = round(ts / truth.truth_step_s) if truth is not None else 1
     u = lim.safe_v
     y = 0.0
     r_v = r_um = 0.0
@@ -507,6 +511,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
                     detail = f"at step {k - 1}"
                     break
                 if k % every == phase:
+                    if truth is not None:  # the stage between samples so far, on /stage
+                        rec.stage_block(*truth.drain_truth(), truth_m, sens)
                     if not box.health().alive:
                         reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1}"
                         break
@@ -524,6 +530,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
                    k=max(k - 1, 0))
         # ---- every stop ramps the output to the safe value (sampled, recorded, paced)
         k, n_ramp = stops.ramp_to_safe(box, bench, rec, u, y, status, r_v, r_um, k, t0, sens)
+        if truth is not None:
+            stops.quiet(lambda: rec.stage_block(*truth.drain_truth(), truth_m, sens))
     if progress is not None:
         stops.quiet(progress, 1.0)
     try:

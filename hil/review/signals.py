@@ -8,7 +8,10 @@
 * Step: rise time (10-90 %), settling time (2 % band), overshoot (:func:`step_response`).
 * Hysteresis width h/H (:func:`hysteresis_width`): rising and falling branches of
   y against x averaged on a common grid of x over their overlap,
-  h = max |y_rise - y_fall|, H = max(y) - min(y).
+  h = max |y_rise - y_fall|, H = max(y) - min(y). Which x (Table II): the reference r
+  (the contract), r(t - k* Ts) (eq. 28's shift), the command u (open loop), or r shifted
+  by the branch-aligning shift (:func:`aligned_hysteresis`: the delay that lines the
+  two branches up best, i.e. the smallest width).
 
 :mod:`hil.review.metrics` applies these to a run's log. Each raises a
 :class:`~hil.errors.LogError` saying what the signal lacks.
@@ -251,10 +254,46 @@ def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresi
 
     yr, yf = branch(rise), branch(fall)
     both = ~(np.isnan(yr) | np.isnan(yf))
+    if not both.any() and bins > 2:
+        # a slow loop (few samples a period): no bin holds both branches; halve the bins
+        return hysteresis_width(x, y, bins // 2)
     h = float(np.abs(yr[both] - yf[both]).max())
     big_h = float(y.max() - y.min())
     return Hysteresis(h=h, H=big_h, width_pct=100.0 * h / big_h if big_h > 0 else math.nan,
                       x_grid=centres, y_rise=yr, y_fall=yf)
+
+
+def aligned_hysteresis(x: np.ndarray, y: np.ndarray, period_samples: int,
+                       bins: int = 200) -> tuple[Hysteresis, int]:
+    """The width with x delayed by the branch-aligning shift, and that shift (samples).
+
+    The branch-aligning shift is the delay k of x (0 .. period / 4 samples: a lag of at
+    most a quarter period) that lines the rising and falling branches of y(x(t - k)) up
+    best, i.e. gives the smallest width :func:`hysteresis_width`. It is not eq. (28)'s
+    k* (which minimises the largest tracking error). On a triangle a shift also moves
+    the two branches apart or together by the slope times the shift, so it takes off
+    part of the hysteresis's own width as well as the lag: on a loop whose branches are
+    w apart at mid-travel and meet at the tips, the aligned width is w / 2 (tested).
+    ``x`` must hold whole periods (it is rolled). Up to 64 shifts are tried exhaustively;
+    beyond, every ``kmax // 64``-th, then every shift around the best of those.
+    """
+    p = int(period_samples)
+    n = (min(x.shape[0], y.shape[0]) // p) * p
+    if p < 4 or n == 0:
+        raise LogError(f"hysteresis: need whole periods of >= 4 samples (period {p}, "
+                       f"{x.shape[0]} samples)")
+    xw = np.asarray(x[:n], dtype=np.float64)
+    yw = np.asarray(y[:n], dtype=np.float64)
+    kmax = p // 4
+    step = max(1, kmax // 64)
+    widths = {k: hysteresis_width(np.roll(xw, k), yw, bins).width_pct
+              for k in range(0, kmax + 1, step)}
+    k0 = min(widths, key=lambda k: (widths[k], k))
+    for k in range(max(0, k0 - step), min(kmax, k0 + step) + 1):
+        if k not in widths:
+            widths[k] = hysteresis_width(np.roll(xw, k), yw, bins).width_pct
+    k_best = min(widths, key=lambda k: (widths[k], k))
+    return hysteresis_width(np.roll(xw, k_best), yw, bins), k_best
 
 
 def h1_estimate(r: np.ndarray, y: np.ndarray, fs_hz: float, band_hz: tuple[float, float],

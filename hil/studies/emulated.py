@@ -74,6 +74,8 @@ def emulated_em(common: EmulatedCommon, index: int, params: dict[str, float]) ->
         rr = executive.run(bench, common.design, exp, common.controller,
                            out=Path(tmp) / "run.mcap", seed=common.seed)
         out: dict[str, Any] = {"emulated_stop_reason": rr.stop_reason}
+        if rr.stop_reason == "preflight_refused":   # nothing ran: the gate's reason is the error
+            return {**out, "e_m_emulated_pct": None, "emulated_error": rr.message}
         try:
             out["e_m_emulated_pct"] = tracking(read_run(rr.path)).e_m_pct
             out["emulated_error"] = None
