@@ -17,9 +17,11 @@ from hil.design import grkm, spectral
 from hil.design.dde import dpf_dde
 from hil.design.plant import Plant, load_plant
 from hil.design.roots import (
+    backward_error,
     char_derivative,
     char_function,
     dpf_rightmost,
+    dpf_root_set,
     newton_refine,
     rightmost_roots,
 )
@@ -209,3 +211,54 @@ def test_newton_refine_flags_non_convergence(stage: Plant) -> None:
                           max_move=1000.0)
     assert ok[0] and r[0] == pytest.approx(-2999.6596442 + 9768.17787179j, abs=1e-6)
     assert not ok[1]
+
+
+# --- issue 10: never a root left of the true rightmost one ----------------------------
+
+SEVENTH_ORDER = Plant.from_coeffs(
+    # modes at 1.6, 4.2 and 7.5 kHz and a real pole at 600 Hz, rad/s coefficients ~1e30
+    np.polymul([1.0 / 2.2e4**2, -2 * 0.1 / 2.2e4, 1.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.8]),
+    np.polymul(np.polymul(np.polymul([1.0, 2 * 0.12 * 10154.0, 10154.0**2],
+                                     [1.0, 2 * 0.03 * 26389.0, 26389.0**2]),
+                          [1.0, 2 * 0.02 * 47124.0, 47124.0**2]), [1.0, 3770.0]),
+    name="seventh-order",
+)
+
+
+def test_issue_example_count_4_starts_with_the_rightmost(stage: Plant) -> None:
+    rs = dpf_root_set(stage, 0.12, 1.3e-4, count=4)
+    assert rs.roots[0] == pytest.approx(-1762.8939347 + 9626.0073591j, abs=1e-5)
+    assert rs.roots[1] == pytest.approx(-1762.8939347 - 9626.0073591j, abs=1e-5)
+    assert rs.all_refined and rs.resolved and not rs.warnings()
+    assert rel_residual(stage, 0.12, 1.3e-4, complex(rs.roots[0])) < 1e-13
+    one = dpf_rightmost(stage, 0.12, 1.3e-4, count=1)
+    np.testing.assert_allclose(one, rs.roots[:1], rtol=1e-13)
+
+
+@pytest.mark.parametrize("plant_name", ["paper", "seventh"])
+def test_grid_of_the_issue_box_against_the_reference(stage: Plant, plant_name: str) -> None:
+    # the issue's box g in [-0.5, 0.9], tau in [15 us, 1.5 ms]; on main 50 of 441 points
+    # of the paper's plant gave a root left of the rightmost with count 4
+    plant = stage if plant_name == "paper" else SEVENTH_ORDER
+    assert float(np.max(np.abs(plant.den))) > 1e29 or plant is stage
+    for g in np.linspace(-0.5, 0.9, 8):
+        for tau in np.geomspace(15e-6, 1.5e-3, 8):
+            got = dpf_root_set(plant, float(g), float(tau), count=4)
+            A, B = dpf_dde(plant, float(g))
+            N = 48 if tau * 5e4 < 20 else 160
+            ref = spectral.reference_roots(A, B, float(tau), count=2, N=N, scale=got.w0)
+            assert got.roots[0].real >= ref[0].real - 1e-7 * abs(ref[0]), (g, tau)
+            assert got.all_refined, (g, tau)
+            for r in got.roots:
+                assert rel_residual(plant, float(g), float(tau), complex(r)) < 1e-12
+            for k in (1, 2, 3):
+                np.testing.assert_allclose(
+                    dpf_rightmost(plant, float(g), float(tau), count=k), got.roots[:k],
+                    rtol=1e-12, err_msg=f"g={g}, tau={tau}, count {k} vs 4")
+
+
+def test_backward_error_is_scale_free(stage: Plant) -> None:
+    A, B = dpf_dde(SEVENTH_ORDER, 0.3)
+    r = dpf_root_set(SEVENTH_ORDER, 0.3, 2e-4, count=2)
+    assert np.all(backward_error(A, B, 2e-4, r.roots) < 1e-14)
+    assert np.all(backward_error(A, B, 2e-4, r.roots * (1 + 1e-6)) > 1e-9)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import sys
 from typing import Any
 
 from hil import paper_values
@@ -12,7 +13,7 @@ from hil.cli.output import print_json
 from hil.design.designfile import Design
 from hil.design.placement import DEFAULT_G_MAX, DEFAULT_TOL, place_dpf
 from hil.design.plant import Plant, load_plant
-from hil.design.roots import dpf_rightmost
+from hil.design.roots import dpf_rightmost, dpf_root_set
 from hil.design.schema import G_MAX, TAU_MAX_S, TAU_MIN_S
 from hil.errors import DesignError
 
@@ -111,16 +112,23 @@ def cmd_roots(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.g) and abs(args.g) <= G_MAX):
         raise DesignError(f"--g: expected a finite gain in [-{G_MAX:g}, {G_MAX:g}], got {args.g}")
     plant = load_plant(args.plant)
-    roots = dpf_rightmost(plant, args.g, args.tau_s, count=args.count, m=args.m)
+    rs = dpf_root_set(plant, args.g, args.tau_s, count=args.count, m=args.m)
+    warnings = rs.warnings()
     if args.json:
-        print_json({"roots": [_c(complex(z)) for z in roots]})
+        print_json({"roots": [{**_c(complex(z)), "refined": bool(ok), "residual": float(e)}
+                              for z, ok, e in zip(rs.roots, rs.refined, rs.residual,
+                                                  strict=True)],
+                    "refined": rs.all_refined, "resolved": rs.resolved, "m": rs.m,
+                    "w0_rad_s": rs.w0, "warnings": warnings})
         return 0
     print(f"plant {plant.name} ({args.plant}), g = {args.g:g}, tau = {args.tau_s:g} s")
-    print(f"{'re (rad/s)':>14} {'im (rad/s)':>14} {'f (Hz)':>10} {'zeta':>8}")
-    for z in roots:
+    print(f"{'re (rad/s)':>14} {'im (rad/s)':>14} {'f (Hz)':>10} {'zeta':>8}  refined")
+    for z, ok in zip(rs.roots, rs.refined, strict=True):
         zc = complex(z)
         print(f"{zc.real:14.4f} {zc.imag:+14.4f} {abs(zc.imag) / (2 * math.pi):10.2f} "
-              f"{_damping(zc):8.4f}")
+              f"{_damping(zc):8.4f}  {'yes' if ok else 'NO (GRKM value)'}")
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
     return 0
 
 

@@ -41,13 +41,14 @@ if TYPE_CHECKING:
         loop_stable,
         predict_discrete,
     )
-    from hil.design.roots import dpf_rightmost, rightmost_roots
+    from hil.design.roots import RootSet, dpf_rightmost, dpf_root_set, rightmost_roots
     from hil.design.variants import loaded_plant, move_resonance, resonance_sweep
 
 _EXPORTS = {
     "Plant": "plant", "load_plant": "plant", "save_plant": "plant",
     "Design": "designfile", "load_design": "designfile",
-    "dpf_rightmost": "roots", "rightmost_roots": "roots",
+    "dpf_rightmost": "roots", "rightmost_roots": "roots", "RootSet": "roots",
+    "dpf_root_set": "roots",
     "Placement": "placement", "place_dpf": "placement",
     "FreqModel": "locus", "Margins": "locus", "Region": "locus", "bandwidth": "locus",
     "continuous_model": "locus", "inside": "locus", "loop_margins": "locus",
@@ -72,12 +73,14 @@ __all__ = [
     "Placement",
     "Plant",
     "Region",
+    "RootSet",
     "bandwidth",
     "best_in_region",
     "continuous_model",
     "design_pi",
     "discrete_model",
     "dpf_rightmost",
+    "dpf_root_set",
     "inside",
     "joint_design",
     "load_design",

@@ -4,18 +4,28 @@ The roots are the zeros of the characteristic function
 
     f(s) = det(sI - A - B e^{-s tau}).
 
-:func:`rightmost_roots` takes the Floquet multipliers ``mu`` from GRKM
+:func:`rightmost_root_set` takes the Floquet multipliers ``mu`` from GRKM
 (:mod:`hil.design.grkm`), turns each into a root ``ln(mu)/tau + 2 pi j k / tau`` on the
 right branch ``k`` and refines it by Newton's method on ``f``: GRKM finds *which*
 roots are rightmost, Newton makes them exact to machine precision.
+
+Everything is solved on a frequency-scaled problem ``s = w0 z``: ``A / w0``,
+``B / w0`` and the delay ``w0 tau``, with ``w0`` the geometric mean of the
+magnitudes of the delay-free poles, then balanced by one diagonal similarity.
+An order-8 stage in rad/s has companion coefficients up to 1e35; scaled, its
+entries are of order one and a root is judged by a relative *backward error*
+(the smallest singular value of ``M(z) = zI - A - B e^{-z tau}`` over the size
+of its terms), not by the size of a Newton step.
 
 The branch: ``ln`` only returns ``|Im| <= pi/tau``, so a root above ``pi/tau``
 comes back folded. A true root ``lambda`` with ``e^{lambda tau} = mu`` is an
 eigenvalue of ``A + B / mu``; the eigenvalue consistent with ``mu`` names the
 branch. That branch and the principal one are tried first, then neighbours
-``k +/- 1, 2``; a start is kept as a root only if Newton converges *and* stays
-on its branch (``|tau (s - s_0)| < 0.5``), so every returned value is a true,
-distinct root.
+``k +/- 1, 2``; a refined value is kept only if it is a root by its backward error,
+stays near its start (``|tau (s - s_0)| < ACCEPT_MOVE``) and is not the root of another
+multiplier already. A multiplier whose refinement fails is **not dropped**: GRKM's own
+value is kept, flagged ``refined = False``, so a returned list never skips a root
+that GRKM ranks as dominant.
 
 ``B = 0`` (DPF with g = 0) or ``tau = 0`` has the delay-free roots ``eig(A + B)``;
 for ``tau |eig(A + B)| < 1e-6`` the continuation of those roots is refined by Newton.
@@ -23,6 +33,9 @@ for ``tau |eig(A + B)| < 1e-6`` the continuation of those roots is refined by Ne
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -34,26 +47,84 @@ from hil.design.dde import dpf_dde
 from hil.design.plant import Plant
 
 __all__ = [
+    "RootSet",
+    "backward_error",
     "char_derivative",
     "char_function",
     "default_m",
+    "dpf_radius",
     "dpf_rightmost",
+    "dpf_root_set",
+    "frequency_scale",
     "newton_refine",
+    "rightmost_root_set",
     "rightmost_roots",
     "single_threaded_blas",
 ]
 
-#: a start is a root of its own branch when Newton moves it by less than this (in s*tau)
-BRANCH_TOL = 0.5
-#: Newton stops when a step is below this times max(|s|, 1)
+#: Newton stops when a step is below this times max(|z|, 1) (scaled problem)
 NEWTON_RTOL = 1e-14
-#: finest grid the automatic choice of m goes to
-MAX_M = 160
-#: ... or when a step is below this times max(|s|, 1) and far below the one before it
-#: (quadratic convergence: the error left is of the order of the step squared)
+#: ... or when a step is below this times max(|z|, 1) and far below the one before it
 NEWTON_QUAD_RTOL = 1e-9
-#: a Newton run counts as converged when its last step is below this times max(|s|, 1)
-CONVERGED_RTOL = 1e-10
+#: a point is a root when its relative backward error is below this
+RESIDUAL_TOL = 1e-10
+#: a refined root may lie at most this far (in units of 1/tau) from its GRKM start
+ACCEPT_MOVE = 0.25
+#: a multiplier whose ln|mu| / tau is this far (units of 1/tau) left of the count-th
+#: root cannot give a root to its right (ACCEPT_MOVE plus room for GRKM's error)
+STOP_MARGIN = 0.3
+#: shift the problem by the spectral abscissa of A when that times tau exceeds this
+SHIFT_AT = 20.0
+#: finest grid the automatic choice of m goes to
+MAX_M = 512
+#: kept for callers of the former interface: BRANCH_TOL of a Newton run's move
+BRANCH_TOL = 0.5
+
+
+@dataclass(frozen=True)
+class RootSet:
+    """Rightmost roots with the evidence of each.
+
+    Attributes
+    ----------
+    roots : ndarray of complex
+        Sorted by decreasing real part (a pair: ``+Im`` first), rad/s.
+    refined : ndarray of bool
+        Per root: Newton converged to a true root (backward error below
+        :data:`RESIDUAL_TOL`). ``False``: GRKM's own value, kept unrefined.
+    residual : ndarray of float
+        Per root: relative backward error ``sigma_min(M) / (|z| + ||A|| + ||B|| |e^{-z tau}|)``
+        on the scaled problem.
+    m : int
+        GRKM intervals used (0 for the delay-free cases).
+    w0 : float
+        Frequency scale, rad/s.
+    resolved : bool
+        Whether the grid resolves (``h |s| <= MAX_H_RHO``) every root that could lie
+        right of the last one returned; ``False`` when that needed more than
+        :data:`MAX_M` intervals (the ranking then rests on an under-resolved GRKM).
+    """
+
+    roots: NDArray[np.complex128]
+    refined: NDArray[np.bool_]
+    residual: NDArray[np.float64]
+    m: int
+    w0: float
+    resolved: bool = True
+
+    @property
+    def all_refined(self) -> bool:
+        """Whether every returned root is Newton-refined."""
+        return bool(np.all(self.refined))
+
+    def warnings(self) -> list[str]:
+        """Plain-language notes on roots that are GRKM's unrefined values."""
+        return [f"root {complex(r):.6g} rad/s is GRKM's value (m = {self.m}); Newton "
+                f"refinement failed (backward error {e:.1e}): accurate to GRKM's error only"
+                for r, ok, e in zip(self.roots, self.refined, self.residual, strict=True)
+                if not ok] + ([] if self.resolved else [
+                    f"GRKM on m = {self.m} intervals (the most) does not resolve every root "
+                    "that could lie right of these: the ranking may be incomplete"])
 
 
 def single_threaded_blas() -> Any:
@@ -143,27 +214,145 @@ def char_derivative(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> N
     return res
 
 
-def _newton_steps(a: NDArray[np.float64], b: NDArray[np.float64], tau_s: float,
-                  s: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """Newton steps ``f/f' = 1 / tr(M^{-1} M')`` at the points ``s``."""
+def frequency_scale(A: ArrayLike, B: ArrayLike, tau_s: float = 0.0) -> float:
+    """The frequency scale ``w0`` of the problem, rad/s.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s; gives the scale ``1 / tau`` when the delay-free poles are all zero.
+
+    Returns
+    -------
+    float
+        The geometric mean of the nonzero magnitudes of ``eig(A)`` and ``eig(A + B)``
+        (for a stage: near its pole magnitudes).
+    """
+    a, b = grkm.check_matrices(A, B)
+    ab, bb = grkm.balance(a, b)
+    ev = np.abs(np.concatenate([np.linalg.eigvals(ab), np.linalg.eigvals(ab + bb)]))
+    big = float(np.max(ev)) if ev.size else 0.0
+    ev = ev[ev > 1e-12 * big] if big > 0 else ev[:0]
+    if ev.size:
+        return float(np.exp(np.mean(np.log(ev))))
+    return 1.0 / tau_s if tau_s > 0 else 1.0
+
+
+def _scaled(a: NDArray[np.float64], b: NDArray[np.float64], tau_s: float) -> tuple[
+    NDArray[np.float64], NDArray[np.float64], float, float
+]:
+    """Scaled and balanced ``(A / w0, B / w0, w0 tau, w0)``."""
+    w0 = frequency_scale(a, b, tau_s)
+    ab, bb = grkm.balance(a / w0, b / w0)
+    return ab, bb, tau_s * w0, w0
+
+
+def _newton_steps(a: NDArray[np.float64], b: NDArray[np.float64], tau: float,
+                  z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """Newton steps ``f/f' = 1 / tr(M^{-1} M')`` at the points ``z``."""
     n = a.shape[0]
-    e = np.exp(-s * tau_s)[:, None, None]
-    M = s[:, None, None] * np.eye(n) - a - b * e
-    Md = np.eye(n) + tau_s * b * e
-    steps = np.zeros(s.shape, dtype=np.complex128)
+    e = np.exp(-z * tau)[:, None, None]
+    M = z[:, None, None] * np.eye(n) - a - b * e
+    Md = np.eye(n) + tau * b * e
+    steps = np.zeros(z.shape, dtype=np.complex128)
     try:
         X = np.linalg.solve(M, Md)
         tr = np.trace(X, axis1=1, axis2=2)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             steps = 1.0 / tr
     except np.linalg.LinAlgError:  # an exactly singular M: that point is a root already
-        for i in range(s.size):
+        for i in range(z.size):
             try:
                 tr_i = np.trace(np.linalg.solve(M[i], Md[i]))
                 steps[i] = 1.0 / tr_i if tr_i != 0 else np.nan
             except np.linalg.LinAlgError:
                 steps[i] = 0.0
     return steps
+
+
+def _backward_error(a: NDArray[np.float64], b: NDArray[np.float64], tau: float,
+                    z: NDArray[np.complex128]) -> NDArray[np.float64]:
+    n = a.shape[0]
+    if z.size == 0:
+        return np.zeros(0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        e = np.exp(-z * tau)
+        M = z[:, None, None] * np.eye(n) - a - b * e[:, None, None]
+    out = np.full(z.shape, np.inf)
+    fin = np.all(np.isfinite(M), axis=(1, 2))
+    if np.any(fin):
+        sv = np.linalg.svd(M[fin], compute_uv=False)
+        size = np.abs(z[fin]) + np.linalg.norm(a, 2) + np.linalg.norm(b, 2) * np.abs(e[fin])
+        out[fin] = sv[:, -1] / np.maximum(size, 1e-300)
+    return out
+
+
+def backward_error(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> NDArray[
+    np.float64
+]:
+    """Relative backward error of points ``s`` as roots, on the scaled balanced problem.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s.
+    s : array_like of complex
+        Points, rad/s.
+
+    Returns
+    -------
+    ndarray of float
+        ``sigma_min(M(z)) / (|z| + ||A'|| + ||B'|| |e^{-z tau'}|)`` with ``z = s / w0``
+        and ``A' = A / w0``, ``B' = B / w0``, ``tau' = w0 tau`` balanced: about machine
+        precision at a root, of order one far from one.
+    """
+    a, b = grkm.check_matrices(A, B)
+    ab, bb, t, w0 = _scaled(a, b, float(tau_s))
+    z = np.atleast_1d(np.asarray(s, dtype=np.complex128)) / w0
+    return _backward_error(ab, bb, t, z)
+
+
+def _newton(a: NDArray[np.float64], b: NDArray[np.float64], tau: float,
+            z0: NDArray[np.complex128], max_iter: int = 40,
+            max_move: float | None = None) -> tuple[
+                NDArray[np.complex128], NDArray[np.bool_], NDArray[np.float64]]:
+    """Newton on the scaled problem: (points, converged, backward error)."""
+    start = np.atleast_1d(np.asarray(z0, dtype=np.complex128))
+    z = np.array(start, copy=True)
+    active = np.isfinite(z)
+    z[~active] = 0.0
+    lost = ~active
+    prev = np.full(z.shape, np.inf)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        step = _newton_steps(a, b, tau, z[idx])
+        bad = ~np.isfinite(step)
+        lost[idx[bad]] = True
+        active[idx[bad]] = False
+        step[bad] = 0.0
+        z[idx] -= step
+        size = np.abs(step)
+        scale = np.maximum(np.abs(z[idx]), 1.0)
+        still = ~bad
+        if max_move is not None:
+            far = np.abs(z[idx] - start[idx]) > max_move
+            lost[idx[far]] = True
+            still &= ~far
+        quad = (size <= NEWTON_QUAD_RTOL * scale) & (size <= 1e-3 * prev[idx])
+        still &= (size > NEWTON_RTOL * scale) & ~quad
+        prev[idx] = size
+        active[idx] = still
+    err = np.full(z.shape, np.inf)
+    ok_idx = np.flatnonzero(~lost)
+    err[ok_idx] = _backward_error(a, b, tau, z[ok_idx])
+    converged = ~lost & (err <= RESIDUAL_TOL)
+    return z, converged, err
 
 
 def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
@@ -182,82 +371,79 @@ def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
     max_iter : int
         Iteration limit.
     max_move : float or None
-        Abandon (as not converged) a run that moves farther than this from its start.
+        Abandon (as not converged) a run that moves farther than this (rad/s) from its
+        start.
     balanced : bool
-        Whether ``A``, ``B`` are balanced already (:func:`hil.design.grkm.balance`).
+        Ignored (kept for callers): the problem is always frequency-scaled and balanced.
 
     Returns
     -------
     roots : ndarray of complex
-        The refined points.
+        The refined points, rad/s.
     converged : ndarray of bool
-        Whether each run converged (last step below ``CONVERGED_RTOL * max(|s|, 1)``).
+        Whether each run ended on a root: relative backward error (:func:`backward_error`)
+        below :data:`RESIDUAL_TOL`.
     """
+    del balanced
     a, b = grkm.check_matrices(A, B)
-    if not balanced:
-        a, b = grkm.balance(a, b)
-    start = np.atleast_1d(np.asarray(s0, dtype=np.complex128))
-    s = np.array(start, copy=True)
-    active = np.isfinite(s)
-    s[~active] = 0.0
-    lost = ~active
-    last = np.full(s.shape, np.inf)
-    prev = np.full(s.shape, np.inf)
-    for _ in range(max_iter):
-        step = _newton_steps(a, b, tau_s, s)
-        bad = ~np.isfinite(step)
-        lost |= bad & active
-        active &= ~bad
-        step[~active] = 0.0
-        s -= step
-        size = np.abs(step)
-        last = np.where(active, size, last)
-        scale = np.maximum(np.abs(s), 1.0)
-        if max_move is not None:
-            far = active & (np.abs(s - start) > max_move)
-            lost |= far
-            active &= ~far
-        quad = (size <= NEWTON_QUAD_RTOL * scale) & (size <= 1e-3 * prev)
-        active &= (size > NEWTON_RTOL * scale) & ~quad
-        prev = size
-        if not active.any():
-            break
-    converged = ~lost & (last <= CONVERGED_RTOL * np.maximum(np.abs(s), 1.0))
-    return s, converged
+    ab, bb, t, w0 = _scaled(a, b, float(tau_s))
+    z0 = np.atleast_1d(np.asarray(s0, dtype=np.complex128)) / w0
+    z, ok, _ = _newton(ab, bb, t, z0, max_iter=max_iter,
+                       max_move=None if max_move is None else max_move / w0)
+    return z * w0, ok
 
 
-def _order(roots: NDArray[np.complex128]) -> NDArray[np.complex128]:
-    """Sort by decreasing real part; a conjugate pair: positive imaginary part first."""
-    out: NDArray[np.complex128] = roots[np.lexsort((-roots.imag, -roots.real))]
+def _order(roots: NDArray[np.complex128]) -> NDArray[np.intp]:
+    """Indices by decreasing real part; a conjugate pair: positive imaginary part first."""
+    out: NDArray[np.intp] = np.lexsort((-roots.imag, -roots.real))
     return out
 
 
-def _with_conjugates(roots: list[complex], scale: float) -> NDArray[np.complex128]:
-    """Distinct roots, each non-real root with its conjugate (same real part)."""
-    out: list[complex] = []
-    for r in roots:
-        size = max(abs(r), scale)
+class _Collector:
+    """Distinct roots (each non-real one with its conjugate) with their flags."""
+
+    def __init__(self) -> None:
+        self.z: list[complex] = []
+        self.ok: list[bool] = []
+        self.err: list[float] = []
+
+    def has(self, c: complex) -> bool:
+        size = max(abs(c), 1.0)
+        return any(abs(c - o) <= 1e-8 * size for o in self.z)
+
+    def add(self, r: complex, ok: bool, err: float) -> None:
+        size = max(abs(r), 1.0)
         if abs(r.imag) <= 1e-10 * size:
             cands = [complex(r.real, 0.0)]
         else:
             cands = [complex(r.real, abs(r.imag)), complex(r.real, -abs(r.imag))]
         for c in cands:
-            if all(abs(c - o) > 1e-8 * size for o in out):
-                out.append(c)
-    return _order(np.asarray(out, dtype=np.complex128))
+            if not self.has(c):
+                self.z.append(c)
+                self.ok.append(ok)
+                self.err.append(err)
+
+    def result(self, count: int, m: int, w0: float) -> RootSet:
+        z = np.asarray(self.z, dtype=np.complex128)
+        idx = _order(z)[:count]
+        return RootSet(roots=z[idx] * w0, refined=np.asarray(self.ok, dtype=bool)[idx],
+                       residual=np.asarray(self.err, dtype=float)[idx], m=m, w0=w0)
 
 
-def _delay_free(a: NDArray[np.float64], b: NDArray[np.float64], count: int) -> NDArray[
-    np.complex128
-]:
+def _delay_free(a: NDArray[np.float64], b: NDArray[np.float64], tau: float, count: int,
+                w0: float) -> RootSet:
     ev = np.asarray(np.linalg.eigvals(a + b), dtype=np.complex128)
-    out: NDArray[np.complex128] = _with_conjugates(list(ev), 1.0)[:count]
-    return out
+    col = _Collector()
+    err = _backward_error(a, b, tau, ev)
+    for z, e in zip(ev, err, strict=True):
+        col.add(complex(z), True, float(e))
+    return col.result(count, 0, w0)
 
 
-def rightmost_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
-                    m: int | None = None) -> NDArray[np.complex128]:
-    """The ``count`` rightmost true characteristic roots of ``x' = A x + B x(t - tau)``.
+def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
+                       m: int | None = None,
+                       radius: Callable[[float], float] | None = None) -> RootSet:
+    """The ``count`` rightmost characteristic roots with their refinement flags.
 
     Parameters
     ----------
@@ -268,14 +454,112 @@ def rightmost_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
     count : int
         How many roots to return; each member of a conjugate pair counts.
     m : int or None
-        GRKM intervals (even); ``None`` = :data:`hil.design.grkm.DEFAULT_M`, raised for long
-        delays by :func:`hil.design.grkm.auto_m` (``h |eig(A + B)| <= 0.5``).
+        GRKM intervals (even); ``None``: automatic. The grid starts at
+        ``h max|eig| <= MAX_H_RHO`` (at least :data:`hil.design.grkm.DEFAULT_M`) and is
+        raised (up to :data:`MAX_M`) until it resolves every root that could lie right of
+        the ``count``-th one (``|s| <= ||A|| + ||B|| e^{-sigma tau}`` for ``Re s >= sigma``,
+        or ``radius``), and doubled when the dominant multiplier's refinement fails.
+    radius : callable or None
+        ``radius(sigma)``: a bound on ``|s|`` (rad/s) of the roots with ``Re s >= sigma``,
+        tighter than the norm bound (:func:`dpf_root_set` passes one from ``G(s)``).
+
+    Returns
+    -------
+    RootSet
+        The first ``k`` roots of a call with ``count = K >= k`` are those of ``count = k``.
+
+    Raises
+    ------
+    ValueError
+        On non-square or non-finite matrices, a negative or non-finite delay, an odd m,
+        or ``count < 1``.
+    """
+    a, b = grkm.check_matrices(A, B)
+    if count < 1:
+        raise ValueError(f"count: expected >= 1, got {count!r}")
+    if not (np.isfinite(tau_s) and tau_s >= 0):
+        raise ValueError(f"tau_s: expected a finite delay >= 0, got {tau_s!r}")
+    ab, bb, t, w0 = _scaled(a, b, float(tau_s))
+    if not np.any(bb) or t == 0.0:
+        return _delay_free(ab, bb, t, count, w0)
+    ev0 = np.asarray(np.linalg.eigvals(ab + bb), dtype=np.complex128)
+    rho = float(np.max(np.abs(ev0))) if ev0.size else 0.0
+    if t * rho < 1e-6:
+        z, conv, err = _newton(ab, bb, t, ev0)
+        col = _Collector()
+        for zi, z0i, ok, e in zip(z, ev0, conv, err, strict=True):
+            col.add(complex(zi) if ok else complex(z0i), bool(ok), float(e))
+        return col.result(count, 0, w0)
+    # a strongly unstable A makes e^{A tau} (and the multipliers) overflow: solve for
+    # x = e^{sigma t} y instead, y' = (A - sigma I) y + B e^{-sigma tau} y(t - tau), whose
+    # roots are those of x shifted by -sigma
+    a0, b0 = ab, bb
+    sig = max(0.0, float(np.max(np.linalg.eigvals(ab).real)))
+    if sig * t > SHIFT_AT:
+        ab = ab - sig * np.eye(ab.shape[0])
+        bb = bb * np.exp(-sig * t)
+        ev0 = np.asarray(np.linalg.eigvals(ab + bb), dtype=np.complex128)
+    else:
+        sig = 0.0
+    if m is not None:
+        return _shifted(_grkm_roots(ab, bb, t, int(m), count, w0)[0], sig * w0)
+    norms = (float(np.linalg.norm(a0, 2)), float(np.linalg.norm(b0, 2)))
+    rho0 = max(float(np.max(np.abs(ev0))), float(np.max(np.abs(np.linalg.eigvals(ab)))))
+    m_ = _m_for(t * rho0)
+    while True:
+        res, ok = _grkm_roots(ab, bb, t, m_, count, w0)
+        # every root right of the count-th one (less the margin) has |z| <= R: GRKM must
+        # resolve those (h R <= MAX_H_RHO) for the ranking to be trusted
+        sigma = float(res.roots[-1].real) / w0 - STOP_MARGIN / t
+        with np.errstate(over="ignore"):
+            big = norms[0] + norms[1] * np.exp(-sigma * t)
+        if radius is not None:
+            big = min(big, radius(sigma * w0) / w0)
+        need = _m_for(t * (big + sig))
+        if (ok and need <= m_) or m_ >= MAX_M:
+            break
+        m_ = min(MAX_M, max(need, m_ if ok else 2 * m_))
+    if need > m_:
+        res = dataclasses.replace(res, resolved=False)
+    return _shifted(res, sig * w0)
+
+
+def _m_for(h_total: float) -> int:
+    """Even m >= DEFAULT_M with ``h_total / m <= MAX_H_RHO`` (at most MAX_M)."""
+    if not np.isfinite(h_total):
+        return MAX_M
+    need = int(min(np.ceil(h_total / grkm.MAX_H_RHO), float(MAX_M)))
+    need += need % 2
+    return max(grkm.DEFAULT_M, need)
+
+
+def _shifted(res: RootSet, shift: float) -> RootSet:
+    if shift == 0.0:
+        return res
+    return dataclasses.replace(res, roots=res.roots + shift)
+
+
+def rightmost_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
+                    m: int | None = None) -> NDArray[np.complex128]:
+    """The ``count`` rightmost characteristic roots of ``x' = A x + B x(t - tau)``.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        Real matrices of any dimension (no companion form assumed).
+    tau_s : float
+        Delay, s (``>= 0``).
+    count : int
+        How many roots to return; each member of a conjugate pair counts.
+    m : int or None
+        GRKM intervals (even); see :func:`rightmost_root_set`.
 
     Returns
     -------
     ndarray of complex128, shape (count,)
         Sorted by decreasing real part (a pair: ``+Im`` first). Fewer than ``count``
-        only if the system has fewer roots (delay-free case).
+        only if the system has fewer roots (delay-free case). A root whose Newton
+        refinement failed is GRKM's value (:func:`rightmost_root_set` says which).
 
     Raises
     ------
@@ -290,34 +574,7 @@ def rightmost_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
     >>> complex(r[0])
     (-1+0j)
     """
-    a, b = grkm.check_matrices(A, B)
-    if count < 1:
-        raise ValueError(f"count: expected >= 1, got {count!r}")
-    if not (np.isfinite(tau_s) and tau_s >= 0):
-        raise ValueError(f"tau_s: expected a finite delay >= 0, got {tau_s!r}")
-    if not np.any(b) or tau_s == 0.0:
-        return _delay_free(a, b, count)
-    ab, bb = grkm.balance(a, b)
-    ev0 = np.linalg.eigvals(ab + bb)
-    rho = float(np.max(np.abs(ev0))) if ev0.size else 0.0
-    if tau_s * rho < 1e-6:
-        s, conv = newton_refine(ab, bb, tau_s, ev0, balanced=True)
-        return _with_conjugates([complex(x) for x in s[conv]], 1.0)[:count]
-    if m is not None:
-        return _grkm_roots(ab, bb, tau_s, int(m), count)[0]
-    m_ = _auto_m(ab, bb, tau_s, rho)
-    roots, ok = _grkm_roots(ab, bb, tau_s, m_, count)
-    while not ok and 2 * m_ <= MAX_M:  # the dominant multiplier gave no root: finer grid
-        m_ *= 2
-        roots, ok = _grkm_roots(ab, bb, tau_s, m_, count)
-    return roots
-
-
-def _auto_m(ab: NDArray[np.float64], bb: NDArray[np.float64], tau_s: float,
-            rho: float) -> int:
-    # a bound on the modulus of roots with Re >= 0 (||A|| + ||B||, Frobenius)
-    rho = max(rho, float(np.linalg.norm(ab) + np.linalg.norm(bb)))
-    return grkm.auto_m(tau_s, rho)
+    return rightmost_root_set(A, B, tau_s, count=count, m=m).roots
 
 
 def default_m(A: ArrayLike, B: ArrayLike, tau_s: float) -> int:
@@ -333,79 +590,156 @@ def default_m(A: ArrayLike, B: ArrayLike, tau_s: float) -> int:
     Returns
     -------
     int
-        :data:`hil.design.grkm.DEFAULT_M`, raised for long delays so that
-        ``h (||A|| + ||B||) <= 0.5`` (before any doubling when the dominant
-        multiplier yields no root).
+        The ``m`` of the rightmost root's evaluation (see :func:`rightmost_root_set`).
     """
-    ab, bb = grkm.balance(*grkm.check_matrices(A, B))
-    ev = np.linalg.eigvals(ab + bb)
-    return _auto_m(ab, bb, float(tau_s), float(np.max(np.abs(ev))) if ev.size else 0.0)
+    return rightmost_root_set(A, B, tau_s, count=1).m
 
 
-def _grkm_roots(ab: NDArray[np.float64], bb: NDArray[np.float64], tau_s: float, m: int,
-                count: int) -> tuple[NDArray[np.complex128], bool]:
-    """Roots from GRKM multipliers on ``m`` intervals; ``ok`` = the dominant one gave a root."""
-    mu_all = grkm.multipliers(ab, bb, tau_s, m, balanced=True)
+def _grkm_roots(ab: NDArray[np.float64], bb: NDArray[np.float64], tau: float, m: int,
+                count: int, w0: float) -> tuple[RootSet, bool]:
+    """Roots from GRKM multipliers on ``m`` intervals; ``ok`` = the dominant one refined."""
+    mu_all = grkm.multipliers(ab, bb, tau, m, balanced=True)
     # real A, B: multipliers come in conjugate pairs; take the upper half-plane ones
     mu = mu_all[mu_all.imag >= -1e-12 * np.abs(mu_all)]
-    margin = 0.05 / tau_s  # rad/s: GRKM's error is far below this
-    found: list[complex] = []
+    col = _Collector()
     start = 0
     batch = count // 2 + 1
-    ok = False
+    ok = True
     while start < mu.size:
         chunk = mu[start:start + batch]
-        got = _roots_of(ab, bb, tau_s, chunk)
-        if start == 0:
-            ok = bool(got)
-        start += batch
-        found.extend(got)
-        roots = _with_conjugates(found, 1.0)
+        for z, good, err, z_grkm in _roots_of(ab, bb, tau, chunk):
+            if good and col.has(z):
+                # Newton landed on another multiplier's root: the same root seen twice
+                # (a near-real multiplier and its conjugate), or this one's is lost
+                if any(abs(z_grkm - o) * tau < 1e-3 for o in col.z):
+                    start += 1
+                    continue
+                z, good = z_grkm, False
+                err = float(_backward_error(ab, bb, tau, np.array([z]))[0])
+            if start == 0 and not good:
+                ok = False
+            col.add(z, good, err)
+            start += 1
+        res = col.result(count, m, w0)
         # enough roots, and the next multiplier cannot give one further right
-        if roots.size >= count:
-            worst = roots[count - 1].real
-            if start >= mu.size or np.log(np.abs(mu[start])) / tau_s < worst - margin:
-                return roots[:count], ok
-    return _with_conjugates(found, 1.0)[:count], ok
+        if res.roots.size >= count:
+            worst = res.roots[count - 1].real / w0
+            if start >= mu.size or np.log(np.abs(mu[start])) / tau < worst - STOP_MARGIN / tau:
+                return res, ok
+    return col.result(count, m, w0), ok
 
 
-def _roots_of(a: NDArray[np.float64], b: NDArray[np.float64], tau_s: float,
-              mu: NDArray[np.complex128]) -> list[complex]:
-    """True roots behind multipliers ``mu`` (balanced ``a``, ``b``)."""
+def _roots_of(a: NDArray[np.float64], b: NDArray[np.float64], tau: float,
+              mu: NDArray[np.complex128]) -> list[tuple[complex, bool, float, complex]]:
+    """Per multiplier ``mu`` (in order): (root, refined, backward error, GRKM's value),
+    scaled units."""
     log_mu = np.log(mu)
     # the branch named by the eigenvalue of A + B/mu consistent with mu
     nu = np.linalg.eigvals(a[None] + b[None] / mu[:, None, None])          # (K, n)
-    d = nu * tau_s - log_mu[:, None]
+    d = nu * tau - log_mu[:, None]
     k_nu = np.round(d.imag / (2 * np.pi))
     mis = np.abs(d - 2j * np.pi * k_nu)
     k_best = k_nu[np.arange(mu.size), np.argmin(mis, axis=1)].astype(int)
-    out: list[complex] = []
-    pending = np.ones(mu.size, dtype=bool)
+    best: list[tuple[complex, bool, float] | None] = [None] * mu.size
     tried: list[set[int]] = [set() for _ in range(mu.size)]
     for offsets in ((None, 0), (-1, 1), (-2, 2)):
         idx_l: list[int] = []
         k_l: list[int] = []
-        for i in np.flatnonzero(pending):
-            if offsets[0] is None:
-                ks = {int(k_best[i]), 0}
-            else:
-                ks = {int(k_best[i]) + o for o in offsets}
-            for k in ks - tried[i]:
-                idx_l.append(int(i))
-                k_l.append(k)
-                tried[i].add(k)
+        for i in range(mu.size):
+            if best[i] is not None:
+                continue
+            ks = [int(k_best[i]), 0] if offsets[0] is None else [
+                int(k_best[i]) + o for o in offsets]
+            for k in ks:
+                if k not in tried[i]:
+                    idx_l.append(i)
+                    k_l.append(k)
+                    tried[i].add(k)
         if not idx_l:
             break
         idx = np.asarray(idx_l)
-        s0 = (log_mu[idx] + 2j * np.pi * np.asarray(k_l)) / tau_s
-        s, ok = newton_refine(a, b, tau_s, s0, max_move=BRANCH_TOL / tau_s, balanced=True)
-        keep = ok
-        for i, r in zip(idx[keep], s[keep], strict=True):
-            out.append(complex(r))
-            pending[i] = False
-        if not np.any(pending):
+        z0 = (log_mu[idx] + 2j * np.pi * np.asarray(k_l)) / tau
+        z, ok, err = _newton(a, b, tau, z0, max_move=ACCEPT_MOVE / tau)
+        for j in np.flatnonzero(ok):
+            i = int(idx[j])
+            if best[i] is None:
+                best[i] = (complex(z[j]), True, float(err[j]))
+        if all(x is not None for x in best):
             break
+    out: list[tuple[complex, bool, float, complex]] = []
+    for i in range(mu.size):
+        got = best[i]
+        z0i = complex((log_mu[i] + 2j * np.pi * k_best[i]) / tau)
+        if got is None:  # keep GRKM's value on the branch named by the eigenvalue
+            e0 = float(_backward_error(a, b, tau, np.array([z0i]))[0])
+            got = (z0i, False, e0)
+        out.append((*got, z0i))
     return out
+
+
+def dpf_root_set(plant: Plant, g: float, tau_s: float, count: int = 1,
+                 m: int | None = None) -> RootSet:
+    """Rightmost roots of the DPF loop (eq. 3) with their refinement flags.
+
+    Parameters
+    ----------
+    plant : Plant
+        The stage; strictly proper unless ``g == 0``.
+    g : float
+        DPF gain.
+    tau_s : float
+        DPF delay, s (``>= 0``).
+    count : int
+        Number of roots (each conjugate-pair member counts).
+    m : int or None
+        GRKM intervals; ``None`` = automatic.
+
+    Returns
+    -------
+    RootSet
+    """
+    A, B = dpf_dde(plant, g)
+    return rightmost_root_set(A, B, tau_s, count=count, m=m,
+                              radius=dpf_radius(plant, g, tau_s))
+
+
+def dpf_radius(plant: Plant, g: float, tau_s: float) -> Callable[[float], float]:
+    """A bound on ``|s|`` of the DPF loop's roots with ``Re s >= sigma``.
+
+    Parameters
+    ----------
+    plant : Plant
+        The stage (strictly proper).
+    g : float
+        DPF gain.
+    tau_s : float
+        DPF delay, s.
+
+    Returns
+    -------
+    callable
+        ``radius(sigma)``, rad/s. A root has ``1 = g G(s) (1 - e^{-s tau})``, so
+        ``|g G(s)| >= 1 / (1 + e^{-sigma tau})``; with ``|num(s)| <= sum |b_k| |s|^k`` and
+        ``|den(s)| >= prod (|s| - |p_i|)`` that fails beyond the returned radius.
+    """
+    poles = np.abs(np.roots(plant.den)) if plant.order else np.zeros(0)
+    lead = float(plant.den[0])
+    nb = np.abs(np.asarray(plant.num, dtype=float)) * abs(g) / abs(lead)
+    top = float(np.max(poles)) if poles.size else 0.0
+    top = max(top, 1e-12)
+    grid = top * (1.0 + np.geomspace(1e-6, 1e9, 240))
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        val = np.polyval(nb, grid) / np.prod(grid[:, None] - poles[None, :], axis=1)
+
+    def radius(sigma: float) -> float:
+        with np.errstate(over="ignore"):
+            c = 1.0 / (1.0 + np.exp(-sigma * tau_s))
+        below = np.flatnonzero(val < c)
+        if not below.size or not np.isfinite(c) or c <= 0:
+            return float("inf")
+        # val decreases along the grid: the first point below c and beyond bounds the roots
+        return float(grid[below[0]])
+    return radius
 
 
 def dpf_rightmost(plant: Plant, g: float, tau_s: float, count: int = 1,
@@ -423,7 +757,7 @@ def dpf_rightmost(plant: Plant, g: float, tau_s: float, count: int = 1,
     count : int
         Number of roots (each conjugate-pair member counts).
     m : int or None
-        GRKM intervals; ``None`` = :data:`hil.design.grkm.DEFAULT_M`.
+        GRKM intervals; ``None`` = automatic.
 
     Returns
     -------
@@ -431,5 +765,4 @@ def dpf_rightmost(plant: Plant, g: float, tau_s: float, count: int = 1,
         Sorted by decreasing real part. ``g == 0`` or ``tau == 0`` give the
         delay-free poles (the plant's own for ``g == 0``).
     """
-    A, B = dpf_dde(plant, g)
-    return rightmost_roots(A, B, tau_s, count=count, m=m)
+    return dpf_root_set(plant, g, tau_s, count=count, m=m).roots

@@ -18,7 +18,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["cheb_diff", "generator_matrix", "reference_roots"]
+__all__ = [
+    "channel_generator_matrix",
+    "cheb_diff",
+    "generator_matrix",
+    "reference_roots",
+    "scalar_residual",
+]
 
 
 def cheb_diff(N: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -105,8 +111,90 @@ def _scaling(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float
     return d
 
 
+def channel_generator_matrix(A: ArrayLike, B: ArrayLike, tau_s: float,
+                             N: int) -> NDArray[np.float64]:
+    """The collocated generator of the delayed *channel* when ``B = U V^T`` has low rank.
+
+    Only ``w = V^T x`` (``r`` signals) is delayed, so the state is ``x(t)`` with the
+    history of ``w`` on ``[-tau, 0)``; ``w(0) = V^T x(t)`` closes it. Collocated at the
+    Chebyshev points ``theta_1 .. theta_N`` this is a square matrix of size ``n + N r``
+    (instead of ``(N + 1) n``) with the same resolved eigenvalues.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s (> 0).
+    N : int
+        Chebyshev degree.
+
+    Returns
+    -------
+    ndarray, shape (n + N r, n + N r)
+    """
+    a = np.atleast_2d(np.asarray(A, dtype=float))
+    b = np.atleast_2d(np.asarray(B, dtype=float))
+    if not (np.isfinite(tau_s) and tau_s > 0):
+        raise ValueError(f"tau_s: expected a finite delay > 0, got {tau_s!r}")
+    n = a.shape[0]
+    d = _scaling(a, b)
+    a = a * d[None, :] / d[:, None]
+    b = b * d[None, :] / d[:, None]
+    u_, sv, vt = np.linalg.svd(b)
+    r = max(int(np.sum(sv > 1e-13 * max(float(sv[0]), 1e-300))), 1)
+    U = u_[:, :r] * sv[:r]
+    Vt = vt[:r, :]
+    _, D = cheb_diff(N)
+    D = D * (2.0 / tau_s)
+    k = n + N * r
+    M = np.zeros((k, k))
+    M[:n, :n] = a
+    M[:n, n + (N - 1) * r:] = U                      # w(theta_N) = w(-tau)
+    for j in range(1, N + 1):
+        rows = slice(n + (j - 1) * r, n + j * r)
+        M[rows, :n] = D[j, 0] * Vt                   # w(0) = V^T x
+        M[rows, n:] = np.kron(D[j, 1:], np.eye(r))
+    return M
+
+
+def scalar_residual(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> NDArray[
+    np.float64
+]:
+    """``sigma_min(sI - A - B e^{-s tau})`` relative to ``|s| + ||A|| + ||B|| |e^{-s tau}|``.
+
+    Evaluated after one diagonal balancing; near machine precision at a true root.
+
+    Parameters
+    ----------
+    A, B : array_like, shape (n, n)
+        ``x' = A x + B x(t - tau)``.
+    tau_s : float
+        Delay, s.
+    s : array_like of complex
+        Points, rad/s.
+
+    Returns
+    -------
+    ndarray of float
+    """
+    a = np.atleast_2d(np.asarray(A, dtype=float))
+    b = np.atleast_2d(np.asarray(B, dtype=float))
+    d = _scaling(a, b)
+    a = a * d[None, :] / d[:, None]
+    b = b * d[None, :] / d[:, None]
+    z = np.atleast_1d(np.asarray(s, dtype=np.complex128))
+    n = a.shape[0]
+    e = np.exp(-z * tau_s)
+    M = z[:, None, None] * np.eye(n) - a - b * e[:, None, None]
+    sv = np.linalg.svd(M, compute_uv=False)[:, -1]
+    size = np.abs(z) + np.linalg.norm(a, 2) + np.linalg.norm(b, 2) * np.abs(e)
+    out: NDArray[np.float64] = sv / size
+    return out
+
+
 def reference_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
-                    N: int = 40) -> NDArray[np.complex128]:
+                    N: int = 40, scale: float | None = None) -> NDArray[np.complex128]:
     """The ``count`` rightmost eigenvalues of the collocated generator.
 
     Parameters
@@ -120,6 +208,10 @@ def reference_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
     N : int
         Chebyshev degree; 40 resolves roots with ``|lambda| tau`` up to ~20 to
         near machine precision.
+    scale : float or None
+        Frequency scale ``w0`` (rad/s): the generator of ``A / w0``, ``B / w0`` with the
+        delay ``w0 tau`` is collocated and its eigenvalues multiplied by ``w0``. ``None``:
+        no scaling (``w0 = 1``).
 
     Returns
     -------
@@ -127,10 +219,19 @@ def reference_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
         Sorted by decreasing real part (``+Im`` first within a pair). Only
         eigenvalues with ``|lambda| tau <= N / 2`` are kept: above that the
         collocation does not resolve the root and its eigenvalues are spurious.
+        A low-rank ``B`` uses :func:`channel_generator_matrix`.
     """
-    M = generator_matrix(A, B, tau_s, N)
+    w0 = 1.0 if scale is None else float(scale)
+    a = np.atleast_2d(np.asarray(A, dtype=float)) / w0
+    b = np.atleast_2d(np.asarray(B, dtype=float)) / w0
+    t = tau_s * w0
+    sv = np.linalg.svd(b, compute_uv=False)
+    r = int(np.sum(sv > 1e-13 * max(float(sv[0]), 1e-300)))
+    n = a.shape[0]
+    M = channel_generator_matrix(a, b, t, N) if n + N * r < (N + 1) * n else \
+        generator_matrix(a, b, t, N)
     ev = np.linalg.eigvals(M)
-    ev = ev[np.isfinite(ev) & (np.abs(ev) * tau_s <= N / 2.0)]
+    ev = ev[np.isfinite(ev) & (np.abs(ev) * t <= N / 2.0)]
     re = np.round(ev.real, 6)
     out: NDArray[np.complex128] = ev[np.lexsort((-ev.imag, -re))][:count].astype(np.complex128)
-    return out
+    return out * w0
