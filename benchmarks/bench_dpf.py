@@ -4,7 +4,11 @@
 
 Prints, measured side by side in one run on this machine:
 
-1. one rightmost-root evaluation at the default m (target <= 1 ms);
+1. one rightmost-root evaluation at the default m (target <= 1 ms), and over the plane:
+   median and p95 of one call over a random (g, tau) set (g in [-0.5, 0.9], tau
+   log-uniform in [15 us, 1.5 ms]) on the paper's plant and on an order-7 plant in rad/s
+   (coefficients to ~1e30), beside the paper-point figure (targets median <= 1 ms,
+   p95 <= 3 ms);
 2. its relative error against the Chebyshev-collocation reference, raw GRKM
    and after Newton refinement (target <= 1e-8);
 3. a full placement with no initial guess (target <= 0.2 s);
@@ -36,6 +40,26 @@ from hil.design.plant import Plant, load_plant  # noqa: E402
 from hil.design.roots import dpf_rightmost, single_threaded_blas  # noqa: E402
 
 TAU, G = 2.1721e-4, 0.3292
+#: order 7: modes at 1.6, 4.2 and 7.5 kHz and a real pole at 600 Hz (as tests/test_dpf_roots.py)
+SEVENTH = Plant.from_coeffs(
+    np.polymul([1.0 / 2.2e4**2, -2 * 0.1 / 2.2e4, 1.0], [0.8]),
+    np.polymul(np.polymul(np.polymul([1.0, 2 * 0.12 * 10154.0, 10154.0**2],
+                                     [1.0, 2 * 0.03 * 26389.0, 26389.0**2]),
+                          [1.0, 2 * 0.02 * 47124.0, 47124.0**2]), [1.0, 3770.0]),
+    name="seventh-order")
+
+
+def plane_times(plant: Plant, points: list[tuple[float, float]], repeat: int) -> np.ndarray:
+    """Per point, the best of ``repeat`` timings of one rightmost-root call, s."""
+    out = []
+    for g, tau in points:
+        best = np.inf
+        for _ in range(repeat):
+            t = time.perf_counter()
+            dpf_rightmost(plant, g, tau)
+            best = min(best, time.perf_counter() - t)
+        out.append(best)
+    return np.asarray(out)
 TARGET = -3000 + 9769.9j
 RESIDUAL = 1e-3  # rad/s, what issue 2 asks of a placement
 
@@ -104,6 +128,23 @@ def main() -> int:
           f"(target <= 1 ms: {'OK' if t_st[1] <= 1e-3 else 'MISSED'})")
     print(f"   default threading:  min {t_mt[0] * 1e3:.3f} ms, median {t_mt[1] * 1e3:.3f} ms")
     print(f"   of which GRKM multipliers alone: median {t_raw[1] * 1e3:.3f} ms")
+    rng = np.random.default_rng(10)
+    n_pts = 60 if args.quick else 200
+    pts = [(float(rng.uniform(-0.5, 0.9)), float(np.exp(rng.uniform(np.log(15e-6),
+                                                                  np.log(1.5e-3)))))
+           for _ in range(n_pts)]
+    print(f"   over the plane: {n_pts} random (g, tau), g in [-0.5, 0.9], tau in "
+          "[15 us, 1.5 ms] (best of 3 per point), single-thread BLAS")
+    with single_threaded_blas():
+        paper_pt = timed(lambda: dpf_rightmost(plant, G, TAU), 100)[1]
+        for name, pl in (("paper's plant", plant), ("order-7 plant", SEVENTH)):
+            ts = plane_times(pl, pts, 3)
+            med, p95 = float(np.median(ts)), float(np.percentile(ts, 95))
+            print(f"   {name:14s} median {med * 1e3:.3f} ms, p95 {p95 * 1e3:.3f} ms, max "
+                  f"{ts.max() * 1e3:.3f} ms; paper point {paper_pt * 1e3:.3f} ms "
+                  f"(median/paper {med / paper_pt:.2f}x; targets median <= 1 ms: "
+                  f"{'OK' if med <= 1e-3 else 'MISSED'}, p95 <= 3 ms: "
+                  f"{'OK' if p95 <= 3e-3 else 'MISSED'})")
 
     # 2. accuracy against the reference
     ref = complex(spectral.reference_roots(A, B, TAU, count=1, N=48)[0])
