@@ -116,6 +116,8 @@ def test_rightmost_root_never_left_of_the_reference(plant: Plant, g: float,
         # a double root (two real roots meeting) is only known to ~ sqrt(residual)
         slack = abs(ref[0]) * (1e-7 + 10 * np.sqrt(ref_res[0])) + 1e-9 / tau
         assert r0.real >= ref[0].real - slack, (r0, ref[0], N, need)
-    # the first root of count 2 is the count-1 answer
-    one = dpf_root_set(plant, g, tau, count=1)
-    np.testing.assert_allclose(one.roots[0], r0, rtol=1e-12, atol=0.0)
+    # the first root of count 2 is the count-1 answer (checked where a solve is cheap, to
+    # keep the run short; tests/test_dpf_roots.py checks it over the grid)
+    if got.m <= 64:
+        one = dpf_root_set(plant, g, tau, count=1)
+        np.testing.assert_allclose(one.roots[0], r0, rtol=1e-12, atol=0.0)

@@ -32,7 +32,8 @@ def summary_lines(m: dict[str, Any]) -> list[str]:
                      f"(h {h['h_um']:.4f} um, H {h['range_um']:.4f} um)")
     if "frequency_response" in m:
         f = m["frequency_response"]
-        lines.append(f"  bandwidth (-3 dB): {_fmt(f['bandwidth_hz'], ' Hz')}, "
+        lines.append(f"  bandwidth (-3 dB): {_fmt(f['bandwidth_hz'], ' Hz')}, flat band "
+                     f"(+/-1 dB): {_fmt(f.get('flat_band_1db_hz'), ' Hz')}, "
                      f"peak {f['peak_db']:.2f} dB, resolution {f['resolution_hz']:.3g} Hz")
     if "step" in m:
         s = m["step"]

@@ -286,6 +286,46 @@ def bandwidth(model: FreqModel, kp: float, ki: float) -> float:
     return _refine(fun, float(w[i - 1]), float(w[i]))
 
 
+def flat_band(model: FreqModel, kp: float, ki: float, tol_db: float = 1.0) -> float:
+    """The +/-``tol_db`` flat band of ``T = L / (1 + L)``, rad/s.
+
+    The highest frequency up to which ``|T|`` stays within ``tol_db`` of its value at the
+    grid's lowest frequency (``|T(0)| = 1`` with integral action): a shelf of ``|T|``
+    between -1 and -3 dB, which moves the -3 dB figure far out without tracking any
+    better, ends it.
+
+    Parameters
+    ----------
+    model : FreqModel
+        Continuous or discrete outer loop.
+    kp, ki : float
+        PI gains (``ki`` in 1/s).
+    tol_db : float
+        Tolerance, dB.
+
+    Returns
+    -------
+    float
+        rad/s, refined by Brent's method between the two grid points around the first
+        excursion; ``model.w_max`` when ``|T|`` stays within the band over the grid.
+    """
+    w = model.w_grid
+    mdb = 20 * np.log10(np.abs(model.closed(kp, ki)))
+    ref = float(mdb[0])
+    out = np.flatnonzero(np.abs(mdb - ref) > tol_db)
+    if out.size == 0:
+        return model.w_max
+    i = int(out[0])
+    if i == 0:
+        return float(w[0])
+    edge = ref + (tol_db if mdb[i] > ref else -tol_db)
+
+    def fun(x: float) -> float:
+        return float(20 * np.log10(np.abs(model.closed(kp, ki, [x])[0])) - edge)
+
+    return _refine(fun, float(w[i - 1]), float(w[i]))
+
+
 def peak_db(model: FreqModel, kp: float, ki: float) -> float:
     """Peak of ``|T|`` in dB over the grid (0 dB for a loop with no resonant peak)."""
     return float(20 * np.log10(np.max(np.abs(model.closed(kp, ki)))))

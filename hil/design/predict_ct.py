@@ -31,13 +31,13 @@ from numpy.typing import NDArray
 from scipy.linalg import expm
 from scipy.signal import tf2ss
 
-from hil.design.locus import FArr, bandwidth, continuous_model, loop_margins, peak_db
+from hil.design.locus import FArr, bandwidth, continuous_model, flat_band, loop_margins, peak_db
 from hil.design.plant import Plant
 from hil.errors import DesignError
 
 #: keys of every prediction, in report order
-PREDICTION_KEYS = ("bandwidth_hz", "peak_db", "gm_db", "pm_deg", "rise_s", "settling_s",
-                   "overshoot_pct", "stable", "spectral_abscissa")
+PREDICTION_KEYS = ("bandwidth_hz", "flat_band_hz", "peak_db", "gm_db", "pm_deg", "rise_s",
+                   "settling_s", "overshoot_pct", "stable", "spectral_abscissa")
 
 
 # ---------------------------------------------------------------- step figures
@@ -250,7 +250,8 @@ def predict_continuous(plant: Plant, g: float, tau_s: float, kp: float,
     Returns
     -------
     dict
-        ``bandwidth_hz`` (-3 dB of ``|T(j w)|``), ``peak_db``, ``gm_db``, ``pm_deg``
+        ``bandwidth_hz`` (-3 dB of ``|T(j w)|``), ``flat_band_hz`` (+/-1 dB), ``peak_db``,
+        ``gm_db``, ``pm_deg``
         (exact, frequency domain), ``rise_s``, ``settling_s``, ``overshoot_pct``
         (exponential integrator; None when unstable), ``stable`` and
         ``spectral_abscissa`` (1/s, rightmost root's real part).
@@ -267,6 +268,7 @@ def predict_continuous(plant: Plant, g: float, tau_s: float, kp: float,
     sa = spectral_abscissa(dde)
     out: dict[str, Any] = {
         "bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
+        "flat_band_hz": flat_band(model, kp, ki) / (2 * np.pi),
         "peak_db": peak_db(model, kp, ki),
         "gm_db": m.gm_db,
         "pm_deg": m.pm_deg,

@@ -33,6 +33,7 @@ from hil.design.locus import (
     FArr,
     FreqModel,
     bandwidth,
+    flat_band,
     loop_margins,
     peak_db,
     reference_frequency,
@@ -367,6 +368,7 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     -------
     dict
         ``bandwidth_hz`` (-3 dB of ``|T(e^{j w Ts})|``; Nyquist if never below),
+        ``flat_band_hz`` (+/-1 dB, :func:`hil.design.locus.flat_band`),
         ``peak_db``, ``gm_db``, ``pm_deg`` (of the discrete loop gain), ``rise_s``,
         ``settling_s``, ``overshoot_pct`` (from the simulated recurrence; None when
         unstable), ``stable`` (``max |eig| < 1``) and ``spectral_abscissa``
@@ -384,6 +386,7 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     m = loop_margins(model, kp, ki)
     out: dict[str, Any] = {
         "bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
+        "flat_band_hz": flat_band(model, kp, ki) / (2 * np.pi),
         "peak_db": peak_db(model, kp, ki),
         "gm_db": m.gm_db,
         "pm_deg": m.pm_deg,

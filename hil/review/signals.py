@@ -54,13 +54,15 @@ class FreqResponse:
     peak_db: float
     band_hz: tuple[float, float]
     nperseg: int
+    flat_band_hz: float | None = None
 
     def summary(self) -> dict[str, Any]:
         """JSON-able figures (no arrays)."""
         coh_bw = None
         if self.bandwidth_hz is not None:
             coh_bw = float(np.interp(self.bandwidth_hz, self.f_hz, self.coherence))
-        return {"bandwidth_hz": self.bandwidth_hz, "peak_db": self.peak_db,
+        return {"bandwidth_hz": self.bandwidth_hz, "flat_band_1db_hz": self.flat_band_hz,
+                "peak_db": self.peak_db,
                 "ref_db": 20 * math.log10(self.ref_gain), "coherence_at_bw": coh_bw,
                 "band_hz": list(self.band_hz), "nperseg": self.nperseg,
                 "resolution_hz": float(self.f_hz[1] - self.f_hz[0])}
@@ -301,7 +303,30 @@ def h1_estimate(r: np.ndarray, y: np.ndarray, fs_hz: float, band_hz: tuple[float
             bw = float(f1 + (-3.0 - m1) * (f2 - f1) / (m2 - m1))
     return FreqResponse(f_hz=f, h=h, coherence=coh, ref_gain=ref, bandwidth_hz=bw,
                         peak_db=float(mag_db.max()), band_hz=(float(lo), float(hi)),
-                        nperseg=nperseg)
+                        nperseg=nperseg, flat_band_hz=flat_band_hz(f[idx], mag_db))
+
+
+def flat_band_hz(f_hz: np.ndarray, mag_db: np.ndarray, tol_db: float = 1.0) -> float | None:
+    """The +/-``tol_db`` flat band: the highest frequency up to which ``|T|`` stays within
+    ``tol_db`` of its low-frequency value.
+
+    ``mag_db`` is relative to that value (0 dB at DC, as ``h1_estimate`` and the design
+    module's ``|T|/|T(0)|``); the band ends at the first frequency where
+    ``|mag_db| > tol_db``, interpolated linearly in dB between the two points around
+    it. Unlike the -3 dB bandwidth, a shelf of ``|T|`` between -1 and -3 dB does not
+    count. None when ``|T|`` stays within the tolerance over the whole grid.
+    """
+    f = np.asarray(f_hz, dtype=np.float64)
+    m = np.asarray(mag_db, dtype=np.float64)
+    out = np.flatnonzero(np.abs(m) > tol_db)
+    if not out.size:
+        return None
+    j = int(out[0])
+    if j == 0:
+        return float(f[0])
+    edge = tol_db if m[j] > tol_db else -tol_db
+    f1, f2, m1, m2 = f[j - 1], f[j], m[j - 1], m[j]
+    return float(f1 + (edge - m1) * (f2 - f1) / (m2 - m1))
 
 
 def _crossing(t: np.ndarray, v: np.ndarray, level: float) -> float | None:
