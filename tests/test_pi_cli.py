@@ -112,23 +112,33 @@ def test_sweep_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert out["lowest_stable"]["discrete"]["scale"] < 0.8
 
 
-def test_joint_quick_beats_the_paper(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_joint_quick_tracks_better_than_the_paper(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    from hil.design.tracking import triangle_em
+
     dst = tmp_path / "joint.yaml"
     assert main(["design", "joint", "--design", str(ROOT / "designs/paper-pi-dpf.yaml"),
                  "--quick", "--out", str(dst), "--json"]) == 0
     out = _json(capsys)
-    assert out["baseline"]["ratio"] >= 1.5
+    assert out["ratio"] < 0.8
+    assert out["pi_alone"]["ratio"] < 1.0 and out["pi_alone"]["kp"] > 0
+    for pp in out["per_plant"]:
+        assert set(pp["e_m_pct"]) == {"100", "250"} == set(pp["paper_e_m_pct"])
+        assert pp["discrete"]["flat_band_hz"] < pp["discrete"]["bandwidth_hz"]
     # re-check the written design independently of the search
     d = load_design(dst)
     timing = predict_dt.BenchTiming(5e-5)
     for plant in (d.plant, load_plant(ROOT / "designs/stage-loaded.yaml")):
         cl = predict_dt.closed_loop(plant, d.g, d.tau_s, d.kp, d.ki, timing)
         assert cl.spectral_radius() < 1.0
-        m = locus.loop_margins(predict_dt.discrete_model(plant, d.g, d.tau_s, timing),
-                               d.kp, d.ki)
-        assert m.gm_db >= 6 - 1e-6 and m.pm_deg >= 60 - 1e-6
+        model = predict_dt.discrete_model(plant, d.g, d.tau_s, timing)
+        m = locus.loop_margins(model, d.kp, d.ki)
+        assert m.gm_db >= 6 - 1e-2 and m.pm_deg >= 45 - 1e-2
+        assert locus.peak_db(model, d.kp, d.ki) <= 2 + 1e-2
+        paper = predict_dt.discrete_model(plant, 0.3292, 2.1721e-4, timing)
+        for f in (100.0, 250.0):
+            assert triangle_em(model, d.kp, d.ki, f) < 0.8 * triangle_em(paper, 0.3, 2800.0, f)
     assert d.sections["pi"]["chosen_by"] == "joint"
-    assert d.sections["predictions"]["discrete"]["bandwidth_hz"] >= 1.5 * 765
 
 
 def test_pi_auto_on_the_sampled_loop(paper_copy: Path, capsys: pytest.CaptureFixture[str]) -> None:

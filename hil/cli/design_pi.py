@@ -193,7 +193,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- joint
 def cmd_joint(args: argparse.Namespace) -> int:
     """``hil design joint``."""
-    from hil.design.joint import JointSpec, joint_design
+    from hil.design.joint import JointSpec, default_progress, joint_design
     from hil.design.roots import dpf_rightmost
 
     design = load_design(args.design)
@@ -201,13 +201,15 @@ def cmd_joint(args: argparse.Namespace) -> int:
     timing, bench_path = _timing(args.bench)
     if sys.stderr.isatty():         # the search is long; say so on a terminal only
         print(f"hil design joint: searching DPF and PI gains that hold on {design.plant.name} "
-              f"and {loaded.name} ({'coarse, a few s' if args.quick else 'about 20-60 s'}) ...",
+              f"and {loaded.name} ({'coarse, about a second' if args.quick else 'a few s'}) ...",
               file=sys.stderr, flush=True)
     spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db)
     if args.quick:
         spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db,
-                         grid=(4, 4), starts=1, max_evals=12)
-    res = joint_design([design.plant, loaded], timing, spec, baseline=PAPER_GAINS)
+                         popsize=6, maxiter=12, local_evals=60, freq_points=300)
+    progress = sys.stderr if args.progress else default_progress()
+    res = joint_design([design.plant, loaded], timing, spec, paper=PAPER_GAINS,
+                       progress=progress)
     out = res.to_dict()
     if args.out:
         root = complex(dpf_rightmost(design.plant, res.g, res.tau_s)[0])
@@ -215,6 +217,7 @@ def cmd_joint(args: argparse.Namespace) -> int:
             "dpf": {"tau_s": res.tau_s, "g": res.g, "root": {"re": root.real, "im": root.imag},
                     "residual": None, "rightmost_confirmed": True,
                     "method": {"name": "joint", "plants": [design.plant.name, loaded.name],
+                               "objective": out["objective"],
                                "gm_db_min": args.gm_db, "pm_deg_min": args.pm_deg,
                                "peak_db_max": args.peak_db, "bench": bench_path}},
             "pi": {"kp": res.kp, "ki": res.ki, "gm_db_min": args.gm_db,
@@ -222,9 +225,13 @@ def cmd_joint(args: argparse.Namespace) -> int:
                    "peak_db_max": args.peak_db},
         })
         new.sections["predictions"] = predictions(new, timing, bench_path)
-        new.sections["joint"] = {k: out[k] for k in ("bandwidth_hz", "active_constraints",
-                                                     "evaluations", "seconds")}
-        new.sections["joint"]["baseline_ratio"] = res.baseline.get("ratio")
+        new.sections["joint"] = {
+            "ratio": res.ratio, "active_constraints": res.active,
+            "evaluations": res.evaluations, "seconds": res.seconds,
+            "e_m_pct": {pp["plant"]: pp["e_m_pct"] for pp in res.per_plant},
+            "paper_e_m_pct": {pp["plant"]: pp["paper_e_m_pct"] for pp in res.per_plant},
+            "pi_alone": {"kp": res.pi_alone["kp"], "ki": res.pi_alone["ki"],
+                         "ratio": res.pi_alone["ratio"]}}
         new.sections = clean(new.sections)
         new.save(args.out)
         if args.plot:
@@ -233,20 +240,28 @@ def cmd_joint(args: argparse.Namespace) -> int:
             figs.check_figures(new, timing, Path(args.plot), prefix="joint-")
     if args.json:
         print_json(out, indent=2)
-    else:
-        print(f"joint design on {', '.join(pp['plant'] for pp in res.per_plant)} "
-              f"({bench_path}, Ts = {timing.ts_s * 1e6:g} us): {res.seconds:.1f} s, "
-              f"{res.evaluations} (g, tau) evaluations")
-        print(f"  g = {res.g:.5g}, tau = {res.tau_s:.5g} s ({res.tau_s / timing.ts_s:.3f} "
-              f"samples), kp = {res.kp:.5g}, ki = {res.ki:.5g}")
-        for pp in res.per_plant:
-            d = pp["discrete"]
-            print(f"  {pp['plant']:14s} discrete bw {d['bandwidth_hz']:7.1f} Hz, peak "
-                  f"{d['peak_db']:5.2f} dB, GM {d['gm_db']:5.2f} dB, PM {d['pm_deg']:5.1f} deg")
-        b = res.baseline
-        print(f"  paper's gains: discrete bw {b['discrete']['bandwidth_hz']:.1f} Hz; "
-              f"ratio {b['ratio']:.2f}x (target >= 1.5x)")
-        print(f"  limited by: {', '.join(res.active) or 'the search box'}")
+        return 0
+    print(f"joint design on {', '.join(pp['plant'] for pp in res.per_plant)} "
+          f"({bench_path}, Ts = {timing.ts_s * 1e6:g} us): {res.seconds:.1f} s, "
+          f"{res.evaluations} evaluations; objective: worst e_m at 100 and 250 Hz over the "
+          "paper's gains'")
+    print(f"  g = {res.g:.5g}, tau = {res.tau_s:.5g} s ({res.tau_s / timing.ts_s:.3f} "
+          f"samples), kp = {res.kp:.5g}, ki = {res.ki:.5g}: ratio {res.ratio:.3f} "
+          "(target <= 0.70)")
+    for pp in res.per_plant:
+        d, dr, e, er = pp["discrete"], pp["paper_discrete"], pp["e_m_pct"], pp["paper_e_m_pct"]
+        print(f"  {pp['plant']:14s} e_m 100 Hz {e['100']:.3f} % (paper {er['100']:.3f} %), "
+              f"250 Hz {e['250']:.3f} % (paper {er['250']:.3f} %)")
+        print(f"  {'':14s} bw -3 dB {d['bandwidth_hz']:7.1f} Hz (paper {dr['bandwidth_hz']:.1f}),"
+              f" flat +/-1 dB {d['flat_band_hz']:7.1f} Hz (paper {dr['flat_band_hz']:.1f}); "
+              f"GM {d['gm_db']:.2f} dB, PM {d['pm_deg']:.1f} deg, peak {d['peak_db']:.2f} dB")
+    pa = res.pi_alone
+    print(f"  best PI alone (g = 0): kp = {pa['kp']:.5g}, ki = {pa['ki']:.5g}, ratio "
+          f"{pa['ratio']:.3f}; " + ", ".join(
+              f"{q['plant']} e_m {q['e_m_pct']['100']:.3f} / {q['e_m_pct']['250']:.3f} %, "
+              f"bw {q['bandwidth_hz']:.0f} Hz, flat {q['flat_band_hz']:.0f} Hz"
+              for q in pa["per_plant"]))
+    print(f"  near-active constraints: {', '.join(res.active) or 'none'}")
     return 0
 
 
@@ -297,9 +312,11 @@ def register(sub: Any) -> None:
     j.add_argument("--loaded", help=f"second plant to hold on ({DEFAULT_LOADED})")
     j.add_argument("--bench", help=f"bench file ({DEFAULT_BENCH})")
     j.add_argument("--gm-db", type=float, default=6.0, help="gain margin asked on both, dB")
-    j.add_argument("--pm-deg", type=float, default=60.0, help="phase margin asked on both, deg")
-    j.add_argument("--peak-db", type=float, default=1.0,
-                   help="largest closed-loop resonant peak on both, dB")
+    j.add_argument("--pm-deg", type=float, default=45.0, help="phase margin asked on both, deg")
+    j.add_argument("--peak-db", type=float, default=2.0,
+                   help="largest closed-loop peak on both, dB")
+    j.add_argument("--progress", action="store_true",
+                   help="progress lines on stderr (default: only when stderr is a terminal)")
     j.add_argument("--out", metavar="FILE", help="write the joint design file here")
     j.add_argument("--quick", action="store_true", help="a coarse search (tests)")
     j.add_argument("--plot", metavar="DIR", help="write the joint design's PNGs here")

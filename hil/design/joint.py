@@ -1,44 +1,56 @@
-"""``hil design joint``: tune g, tau, kp and ki together for the sampled loop.
+"""``hil design joint``: tune g, tau, kp and ki together for triangle tracking.
 
-Goal: the largest discrete-time -3 dB bandwidth (the *smallest* over the plants
-given, e.g. the nominal and the loaded stage) with, on every plant at once and
-for the loop exactly as the bench runs it (:mod:`hil.design.predict_dt`):
-``GM >= gm_db``, ``PM >= pm_deg`` (margins of the discrete loop gain) and a
-closed-loop peak ``<= peak_db`` -- both ``max |T|`` and the passband ripple
-(:func:`hil.design.locus.batch_closed_loop`: no resonance sitting on a dip, which
-would pass a -2.9 dB trough off as bandwidth). Every candidate that is accepted is confirmed
-stable by the eigenvalues of the sampled closed loop *and* by the rightmost
-root of the continuous PI+DPF DDE (:func:`hil.design.roots.rightmost_roots`).
+Objective: the paper's e_m (eqs. 26-28) of triangles at 100 and 250 Hz, as the bench
+runs the loop (:mod:`hil.design.tracking` on the sampled-loop model of
+:func:`hil.design.predict_dt.discrete_model`, the model of ``hil design check``), each
+over the paper's gains' e_m on the same plant, worst case over the frequencies and the
+plants given (the nominal and the loaded stage): a design at ratio 0.7 tracks both
+triangles on both stages with at most 70 % of the paper's error. Constraints, on every
+plant: GM >= ``gm_db``, PM >= ``pm_deg`` (discrete loop gain), closed-loop peak
+``max |T| <= peak_db`` and a stable sampled loop (eigenvalues).
 
-Method: for a given ``(g, tau)`` the best ``(kp, ki)`` comes from the margin
-regions of the discrete loci (:func:`hil.design.pi.best_point`, vectorised). The
-outer ``(g, tau)`` search is a coarse grid (``log g`` by ``tau``), then
-Nelder-Mead from the best grid points in the same coordinates, then a final
-check of the winner on the full-resolution models.
+Why not the -3 dB bandwidth: maximising it parks ``|T|`` just above -3 dB over a wide
+band, which moves the figure far out and tracks worse (design.md). The -3 dB bandwidth
+and the +/-1 dB flat band are reported beside e_m, not optimised.
+
+Method: the search is multimodal (a single local search stalls), so differential
+evolution (:func:`scipy.optimize.differential_evolution`, seeded) on
+``(g, tau / Ts, kp, log ki)`` with the constraints as penalties, then Nelder-Mead from
+its best point; margins and peak come from the frequency grid during the search and are
+confirmed on the winner by :func:`hil.design.predict_dt.predict_discrete` (margins
+refined by Brent's method) and the rightmost root of the continuous loop. The same
+search with ``g = 0`` gives the best PI alone under the same constraints.
 """
 
 from __future__ import annotations
 
+import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
-from scipy.optimize import minimize
+from numpy.typing import NDArray
+from scipy.optimize import differential_evolution, minimize
 
-from hil.design.locus import margin_region, ripple_db
-from hil.design.pi import Choice, best_point
 from hil.design.plant import Plant
 from hil.design.predict_ct import predict_continuous
 from hil.design.predict_dt import (
     BenchTiming,
     Zoh,
+    closed_loop,
     discrete_model,
-    loop_stable,
     predict_discrete,
     zoh,
 )
+from hil.design.tracking import triangle, triangle_em
 from hil.errors import DesignError
+
+__all__ = ["JointResult", "JointSpec", "joint_design"]
+
+#: the triangles the objective tracks, Hz
+FREQS_HZ = (100.0, 250.0)
 
 
 @dataclass(frozen=True)
@@ -50,39 +62,41 @@ class JointSpec:
     gm_db : float
         Smallest gain margin of the discrete loop gain, dB, on every plant.
     pm_deg : float
-        Smallest phase margin of the discrete loop gain, deg, on every plant.
+        Smallest phase margin, deg, on every plant.
     peak_db : float
-        Largest closed-loop peak ``max |T|`` and passband ripple, dB, on every plant.
+        Largest closed-loop peak ``max |T|``, dB, on every plant.
     g_range : tuple of float
-        ``(lo, hi)`` of the DPF gain searched (V/V, ``0 < lo < hi``; log-spaced grid).
+        ``(lo, hi)`` of the DPF gain searched (V/V).
     tau_samples : tuple of float
-        ``(lo, hi)`` of the DPF delay searched, in samples (multiples of ``Ts``).
-    grid : tuple of int
-        Coarse grid size: ``(points in g, points in tau)``.
-    starts : int
-        How many of the best grid points Nelder-Mead starts from.
-    max_evals : int
-        Function evaluations per Nelder-Mead run (``maxfev``).
+        ``(lo, hi)`` of the DPF delay searched, in samples.
+    kp_range : tuple of float
+        ``(lo, hi)`` of the proportional gain.
+    ki_range : tuple of float
+        ``(lo, hi)`` of the integral gain, 1/s (searched on a log scale).
+    popsize : int
+        Differential evolution's population per parameter.
+    maxiter : int
+        Differential evolution's generations.
+    local_evals : int
+        Nelder-Mead evaluations after it.
     freq_points : int
-        Frequency grid points of the discrete models during the search (the final
-        check uses 4000).
-    pi_grid : int
-        Grid points per axis of the ``(kp, ki)`` search (:func:`hil.design.pi.best_point`).
-    pi_rounds : int
-        Grid passes of the ``(kp, ki)`` search (the first plus zooms).
+        Log grid points up to Nyquist for margins and peak during the search.
+    seed : int
+        Seed of the evolution (the design is reproducible).
     """
 
     gm_db: float = 6.0
-    pm_deg: float = 60.0
-    peak_db: float = 1.0
-    g_range: tuple[float, float] = (0.01, 1.2)
-    tau_samples: tuple[float, float] = (0.25, 12.0)
-    grid: tuple[int, int] = (6, 7)
-    starts: int = 2
-    max_evals: int = 30
-    freq_points: int = 800
-    pi_grid: int = 21
-    pi_rounds: int = 3
+    pm_deg: float = 45.0
+    peak_db: float = 2.0
+    g_range: tuple[float, float] = (0.0, 1.0)
+    tau_samples: tuple[float, float] = (0.5, 12.0)
+    kp_range: tuple[float, float] = (0.02, 1.5)
+    ki_range: tuple[float, float] = (200.0, 3.0e4)
+    popsize: int = 8
+    maxiter: int = 30
+    local_evals: int = 120
+    freq_points: int = 400
+    seed: int = 10
 
 
 @dataclass
@@ -91,107 +105,168 @@ class JointResult:
 
     Attributes
     ----------
-    g, tau_s : float
-        The DPF gain (V/V) and delay (s).
-    kp, ki : float
-        The PI gains (``ki`` in 1/s).
-    bandwidth_hz : float
-        Smallest discrete-time -3 dB bandwidth over the plants, Hz.
+    g, tau_s, kp, ki : float
+        The design (V/V, s, -, 1/s).
+    ratio : float
+        Worst e_m over the paper's gains' e_m, over the triangles and plants.
     per_plant : list of dict
-        Per plant: ``plant`` (name), ``discrete`` and ``continuous`` (the predictions
-        of :func:`~hil.design.predict_dt.predict_discrete` and
-        :func:`~hil.design.predict_ct.predict_continuous`) and ``discrete_ripple_db``
-        (passband ripple of the discrete ``|T|``, dB).
+        Per plant: ``plant``, ``e_m_pct`` (``{"100": .., "250": ..}``), ``paper_e_m_pct``,
+        ``ratio`` (per frequency), ``discrete`` (:func:`~hil.design.predict_dt.predict_discrete`,
+        with ``bandwidth_hz`` and ``flat_band_hz``), ``paper_discrete`` and
+        ``continuous`` (:func:`~hil.design.predict_ct.predict_continuous`).
+    pi_alone : dict
+        The best PI alone (``g = 0``) under the same constraints: ``kp``, ``ki``,
+        ``ratio`` and per plant ``e_m_pct``, ``bandwidth_hz``, ``flat_band_hz``.
+    paper : dict
+        The paper's gains.
     active : list of str
-        The constraints that are (nearly) active, e.g. ``"GM 6.02 dB on stage-paper"``.
+        Constraints that are (nearly) active on the design.
     evaluations : int
-        Distinct ``(g, tau)`` points whose PI was tuned during the search.
+        Objective evaluations (both searches).
     seconds : float
-        Wall-clock time of the design, s.
-    baseline : dict
-        The ``baseline`` design given to :func:`joint_design` with its ``discrete``
-        predictions on the first plant and ``ratio`` (our bandwidth over its);
-        empty when none was given.
+        Wall-clock time, s.
     """
 
     g: float
     tau_s: float
     kp: float
     ki: float
-    bandwidth_hz: float
+    ratio: float
     per_plant: list[dict[str, Any]]
+    pi_alone: dict[str, Any]
+    paper: dict[str, float]
     active: list[str]
     evaluations: int
     seconds: float
-    baseline: dict[str, Any] = field(default_factory=dict)
+    spec: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data for JSON and the design file."""
         return {"g": self.g, "tau_s": self.tau_s, "kp": self.kp, "ki": self.ki,
-                "bandwidth_hz": self.bandwidth_hz, "per_plant": self.per_plant,
-                "active_constraints": self.active, "evaluations": self.evaluations,
-                "seconds": self.seconds, "baseline": self.baseline}
+                "objective": "worst e_m(100, 250 Hz) / paper's, over the plants",
+                "ratio": self.ratio, "per_plant": self.per_plant, "pi_alone": self.pi_alone,
+                "paper": self.paper, "active_constraints": self.active,
+                "constraints": self.spec, "evaluations": self.evaluations,
+                "seconds": self.seconds}
 
 
-def is_stable(plants: list[Plant], g: float, tau_s: float, kp: float, ki: float,
-              timing: BenchTiming, zohs: list[Zoh] | None = None) -> bool:
-    """Sampled loop (eigenvalues) and continuous loop (rightmost root) stable on every plant."""
-    zl: list[Zoh | None] = list(zohs) if zohs is not None else [None] * len(plants)
-    return (all(loop_stable("discrete", p, g, tau_s, kp, ki, timing, zd)
-                for p, zd in zip(plants, zl, strict=True))
-            and all(loop_stable("continuous", p, g, tau_s, kp, ki, timing) for p in plants))
+class _Loop:
+    """One plant's sampled loop on the search grid and the triangles' harmonics."""
+
+    def __init__(self, plant: Plant, timing: BenchTiming, n: int) -> None:
+        self.plant = plant
+        self.timing = timing
+        self.zd: Zoh = zoh(plant, timing.ts_s)
+        ts = timing.ts_s
+        self.grid = np.logspace(np.log10(2 * np.pi * 5.0), np.log10(np.pi / ts), n)
+        self.tri: list[tuple[NDArray[np.float64], NDArray[np.complex128], slice]] = []
+        ws: list[NDArray[np.float64]] = [self.grid]
+        start = n
+        for f in FREQS_HZ:
+            p = round(1.0 / (f * ts))
+            r = triangle(p)
+            spec = np.fft.rfft(r)
+            w = np.asarray(2 * np.pi * np.arange(1, spec.size) / (p * ts), dtype=float)
+            self.tri.append((r, spec, slice(start, start + w.size)))
+            ws.append(w)
+            start += w.size
+        self.w = np.concatenate(ws)
+        self.n = n
+        self._idx = {p: (np.arange(p)[None, :] - np.arange(p + 1)[:, None]) % p
+                     for p in {r.size for r, _, _ in self.tri}}
+
+    def outer(self, g: float, tau_s: float) -> tuple[NDArray[np.complex128],
+                                                     NDArray[np.complex128]]:
+        m = discrete_model(self.plant, g, tau_s, self.timing, n=8, zd=self.zd)
+        return m.outer(self.w), m.integ(self.w)
+
+    def figures(self, pw: NDArray[np.complex128], iw: NDArray[np.complex128], kp: float,
+                ki: float) -> tuple[float, float, float, list[float]]:
+        """(GM dB, PM deg, peak dB, e_m % per triangle) from the grid."""
+        lg = (kp + ki * iw) * pw
+        t = lg / (1.0 + lg)
+        g = lg[:self.n]
+        gm, pm = _grid_margins(g)
+        peak = float(20 * np.log10(np.max(np.abs(t[:self.n]))))
+        ems = []
+        for r, spec, sl in self.tri:
+            tt = np.concatenate([[1.0 + 0j], t[sl]])
+            y = np.fft.irfft(spec * tt, n=r.size)
+            err = np.abs(y[None, :] - r[self._idx[r.size]]).max(axis=1)
+            ems.append(float(100.0 * err.min() / (r.max() - r.min())))
+        return gm, pm, peak, ems
+
+    def stable(self, g: float, tau_s: float, kp: float, ki: float) -> bool:
+        cl = closed_loop(self.plant, g, tau_s, kp, ki, self.timing, zd=self.zd)
+        return bool(cl.spectral_radius() < 1.0)
 
 
-def tune_pi(plants: list[Plant], g: float, tau_s: float, timing: BenchTiming,
-            spec: JointSpec, freq_points: int | None = None,
-            zohs: list[Zoh] | None = None) -> Choice | None:
-    """Best ``(kp, ki)`` for a fixed DPF on every plant at once, or None when infeasible."""
-    nf = freq_points or spec.freq_points
-    zl = zohs if zohs is not None else [zoh(p, timing.ts_s) for p in plants]
-    try:
-        loops = []
-        for p, zd in zip(plants, zl, strict=True):
-            m = discrete_model(p, g, tau_s, timing, n=nf, zd=zd)
-            loops.append((m, margin_region(m, spec.gm_db, spec.pm_deg, n=300)))
+def _grid_margins(lg: NDArray[np.complex128]) -> tuple[float, float]:
+    """GM (dB) and PM (deg) of a loop gain on a grid, crossings interpolated."""
+    mag = np.abs(lg)
+    ph = np.unwrap(np.angle(lg))
+    gm = np.inf
+    k = np.flatnonzero(np.sign(lg.imag[:-1]) != np.sign(lg.imag[1:]))
+    for i in k:
+        if lg.real[i] < 0 or lg.real[i + 1] < 0:
+            a = lg.imag[i] / (lg.imag[i] - lg.imag[i + 1])
+            x = lg[i] + a * (lg[i + 1] - lg[i])
+            if x.real < 0:
+                gm = min(gm, -20 * np.log10(max(abs(x.real), 1e-300)))
+    pm = np.inf
+    k = np.flatnonzero((mag[:-1] - 1.0) * (mag[1:] - 1.0) < 0)
+    for i in k:
+        a = (1.0 - mag[i]) / (mag[i + 1] - mag[i])
+        p = ph[i] + a * (ph[i + 1] - ph[i])
+        pm = min(pm, float((np.degrees(p) % 360.0) - 180.0))
+    return float(gm), float(pm)
 
-        def stab(kp: float, ki: float) -> bool:
-            return is_stable(plants, g, tau_s, kp, ki, timing, zl)
 
-        return best_point(loops, spec.peak_db, stab, n=spec.pi_grid, rounds=spec.pi_rounds)
-    except DesignError:
-        return None
+def _penalty(gm: float, pm: float, peak: float, sp: JointSpec) -> float:
+    return (max(0.0, sp.gm_db - gm) / 3.0 + max(0.0, sp.pm_deg - pm) / 20.0
+            + max(0.0, peak - sp.peak_db) / 2.0)
 
 
-def _active(per_plant: list[dict[str, Any]], spec: JointSpec) -> list[str]:
-    out = []
-    for pp in per_plant:
-        d = pp["discrete"]
-        if d["gm_db"] - spec.gm_db < 0.15:
-            out.append(f"GM {d['gm_db']:.2f} dB on {pp['plant']}")
-        if d["pm_deg"] - spec.pm_deg < 1.0:
-            out.append(f"PM {d['pm_deg']:.1f} deg on {pp['plant']}")
-        if spec.peak_db - d["peak_db"] < 0.1:
-            out.append(f"peak {d['peak_db']:.2f} dB on {pp['plant']}")
-        if spec.peak_db - pp["discrete_ripple_db"] < 0.1:
-            out.append(f"passband ripple {pp['discrete_ripple_db']:.2f} dB on {pp['plant']}")
-    return out
+def _search(score: Callable[[NDArray[np.float64]], float], bounds: list[tuple[float, float]],
+            sp: JointSpec, progress: TextIO | None, label: str) -> NDArray[np.float64]:
+    gen = [0]
+
+    def cb(*_: Any, **__: Any) -> bool:
+        gen[0] += 1
+        if progress is not None and gen[0] % 5 == 0:
+            print(f"hil design joint: {label}: generation {gen[0]}/{sp.maxiter}",
+                  file=progress, flush=True)
+        return False
+
+    de = differential_evolution(score, bounds, popsize=sp.popsize, maxiter=sp.maxiter,
+                                seed=sp.seed, polish=False, tol=1e-4, init="sobol",
+                                callback=cb, updating="deferred")
+    lo = np.array([b[0] for b in bounds])
+    hi = np.array([b[1] for b in bounds])
+    loc = minimize(lambda v: score(np.clip(v, lo, hi)), de.x, method="Nelder-Mead",
+                   options={"maxfev": sp.local_evals, "xatol": 1e-4, "fatol": 1e-5})
+    best = np.clip(loc.x, lo, hi) if loc.fun < de.fun else de.x
+    return np.asarray(best, dtype=float)
 
 
 def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | None = None,
-                 baseline: dict[str, float] | None = None) -> JointResult:
-    """Search g, tau, kp, ki for the largest worst-case discrete bandwidth.
+                 paper: dict[str, float] | None = None,
+                 progress: TextIO | None = None) -> JointResult:
+    """Search g, tau, kp, ki for the best worst-case triangle tracking.
 
     Parameters
     ----------
     plants : list of Plant
         The plants the design must hold on (nominal first).
     timing : BenchTiming
-        The bench's Ts, interpolation order and link delay.
+        The bench's timing (Ts, DPF interpolation order, delays), as ``hil design check``.
     spec : JointSpec, optional
         Constraints and search settings.
-    baseline : dict, optional
-        ``{g, tau_s, kp, ki}`` of a reference design (the paper's), whose
-        discrete bandwidth on ``plants[0]`` is reported beside ours.
+    paper : dict, optional
+        ``{g, tau_s, kp, ki}`` of the reference design whose e_m the ratios divide by
+        (default: the paper's PI+DPF gains).
+    progress : file, optional
+        Where to print progress lines (e.g. ``sys.stderr``); None: quiet.
 
     Returns
     -------
@@ -200,87 +275,113 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
     Raises
     ------
     DesignError
-        When no point of the search box meets the constraints.
+        When no point of the search box meets the constraints on every plant, or a
+        triangle's period is not a whole number of samples.
     """
+    from hil import paper_values
+
     sp = spec or JointSpec()
+    ref = paper or {k: float(paper_values.GAINS["pi+dpf"][k]) for k in ("g", "tau_s", "kp", "ki")}
     t0 = time.perf_counter()
     ts = timing.ts_s
-    evals = 0
-    zohs = [zoh(p, ts) for p in plants]
-    cache: dict[tuple[float, float], Choice | None] = {}
+    loops = [_Loop(p, timing, sp.freq_points) for p in plants]
+    base_em = []
+    for lp in loops:
+        pw, iw = lp.outer(ref["g"], ref["tau_s"])
+        base_em.append(lp.figures(pw, iw, ref["kp"], ref["ki"])[3])
+    evals = [0]
+    cache: dict[tuple[float, float], list[tuple[NDArray[np.complex128],
+                                                 NDArray[np.complex128]]]] = {}
 
-    def evaluate(g: float, tau_n: float) -> Choice | None:
-        nonlocal evals
-        key = (round(g, 6), round(tau_n, 5))
+    def responses(g: float, tau_s: float) -> list[tuple[NDArray[np.complex128],
+                                                        NDArray[np.complex128]]]:
+        key = (g, tau_s)
         if key not in cache:
-            evals += 1
-            cache[key] = tune_pi(plants, g, tau_n * ts, timing, sp, zohs=zohs)
+            if len(cache) > 64:
+                cache.clear()
+            cache[key] = [lp.outer(g, tau_s) for lp in loops]
         return cache[key]
 
+    def objective(g: float, tau_s: float, kp: float, ki: float) -> float:
+        evals[0] += 1
+        worst, pen = 0.0, 0.0
+        for lp, (pw, iw), be in zip(loops, responses(g, tau_s), base_em, strict=True):
+            gm, pm, peak, ems = lp.figures(pw, iw, kp, ki)
+            pen += _penalty(gm, pm, peak, sp)
+            worst = max(worst, *(e / b for e, b in zip(ems, be, strict=True)))
+        if pen > 0:
+            return 10.0 + pen + worst
+        if not all(lp.stable(g, tau_s, kp, ki) for lp in loops):
+            return 20.0 + worst
+        return worst
+
     g_lo, g_hi = sp.g_range
-    if not 0 < g_lo < g_hi:
-        raise DesignError(f"joint design: g range must satisfy 0 < lo < hi, got {sp.g_range}")
-    t_lo, t_hi = sp.tau_samples
-    # g on a log scale: for small tau the DPF is a velocity feedback of gain g tau, and
-    # the good designs lie along g tau ~ const, from g ~ 0.05 to g ~ 1
-    pts = [(float(g), float(t)) for g in np.geomspace(g_lo, g_hi, sp.grid[0])
-           for t in np.linspace(t_lo, t_hi, sp.grid[1])]
-    scored = []
-    for g, t in pts:
-        c = evaluate(g, t)
-        if c is not None:
-            scored.append((c.bandwidth_hz, g, t))
-    if not scored:
+    if not 0 <= g_lo < g_hi:
+        raise DesignError(f"joint design: g range must satisfy 0 <= lo < hi, got {sp.g_range}")
+    kb = (float(np.log(sp.ki_range[0])), float(np.log(sp.ki_range[1])))
+    x = _search(lambda v: objective(float(v[0]), float(v[1]) * ts, float(v[2]),
+                                    float(np.exp(v[3]))),
+                [sp.g_range, sp.tau_samples, sp.kp_range, kb], sp, progress, "PI+DPF")
+    g, tau_s, kp, ki = float(x[0]), float(x[1]) * ts, float(x[2]), float(np.exp(x[3]))
+    xp = _search(lambda v: objective(0.0, 0.0, float(v[0]), float(np.exp(v[1]))),
+                 [sp.kp_range, kb], sp, progress, "PI alone")
+    pkp, pki = float(xp[0]), float(np.exp(xp[1]))
+    best = objective(g, tau_s, kp, ki)
+    if best >= 10.0:
         raise DesignError("joint design: no (g, tau, kp, ki) in the search box meets the "
                           f"GM >= {sp.gm_db} dB, PM >= {sp.pm_deg} deg, peak <= {sp.peak_db} dB "
-                          "constraints on every plant")
-    scored.sort(reverse=True)
-    span = np.array([np.log(g_hi / g_lo), t_hi - t_lo])
-    base = np.array([np.log(g_lo), t_lo])
+                          "constraints with a stable sampled loop on every plant")
+    per = _confirm(plants, timing, g, tau_s, kp, ki, ref, sp)
+    pi_per = _confirm(plants, timing, 0.0, 0.0, pkp, pki, ref, sp)
+    pi_ratio = max(max(pp["ratio"].values()) for pp in pi_per)
+    pi_alone = {"kp": pkp, "ki": pki, "ratio": pi_ratio,
+                "feasible": objective(0.0, 0.0, pkp, pki) < 10.0,
+                "per_plant": [{k: pp[k] for k in ("plant", "e_m_pct", "ratio")}
+                              | {"bandwidth_hz": pp["discrete"]["bandwidth_hz"],
+                                 "flat_band_hz": pp["discrete"]["flat_band_hz"],
+                                 "gm_db": pp["discrete"]["gm_db"],
+                                 "pm_deg": pp["discrete"]["pm_deg"],
+                                 "peak_db": pp["discrete"]["peak_db"]} for pp in pi_per]}
+    return JointResult(g=g, tau_s=tau_s, kp=kp, ki=ki,
+                       ratio=max(max(pp["ratio"].values()) for pp in per),
+                       per_plant=per, pi_alone=pi_alone, paper=dict(ref),
+                       active=_active(per, sp), evaluations=evals[0],
+                       seconds=time.perf_counter() - t0,
+                       spec={"gm_db": sp.gm_db, "pm_deg": sp.pm_deg, "peak_db": sp.peak_db})
 
-    def objective(v: np.ndarray) -> float:
-        lg, t = base + np.clip(v, 0.0, 1.0) * span
-        c = evaluate(float(np.exp(lg)), float(t))
-        return 0.0 if c is None else -c.bandwidth_hz
 
-    step = np.array([1.0 / (sp.grid[0] - 1), 1.0 / (sp.grid[1] - 1)])
-    for _, g, t in scored[:sp.starts]:
-        v0 = (np.array([np.log(g), t]) - base) / span
-        simplex = np.array([v0, v0 + np.array([step[0] / 2, 0.0]),
-                            v0 + np.array([0.0, step[1] / 2])])
-        minimize(objective, v0, method="Nelder-Mead",
-                 options={"initial_simplex": simplex, "maxfev": sp.max_evals,
-                          "xatol": 1e-3, "fatol": 0.5})
-    feasible = [(c.bandwidth_hz, k) for k, c in cache.items() if c is not None]
-    feasible.sort(reverse=True)
-    # final confirmation on the full-resolution models, best first
-    for _, (g, t) in feasible[:5]:
-        tau_s = t * ts
-        c = tune_pi(plants, g, tau_s, timing, sp, freq_points=4000, zohs=zohs)
-        if c is None:
-            continue
-        per: list[dict[str, Any]] = []
-        for p, zd in zip(plants, zohs, strict=True):
-            dm = discrete_model(p, g, tau_s, timing, zd=zd)
-            per.append({"plant": p.name,
-                        "discrete": predict_discrete(p, g, tau_s, c.kp, c.ki, timing),
-                        "discrete_ripple_db": ripple_db(dm, c.kp, c.ki),
-                        "continuous": predict_continuous(p, g, tau_s, c.kp, c.ki)})
-        ok = all(pp["discrete"]["stable"] and pp["continuous"]["stable"] for pp in per)
-        ok &= all(pp["discrete"]["gm_db"] >= sp.gm_db - 1e-6
-                  and pp["discrete"]["pm_deg"] >= sp.pm_deg - 1e-6
-                  and pp["discrete"]["peak_db"] <= sp.peak_db + 1e-6 for pp in per)
-        if not ok:
-            continue
-        bw = min(pp["discrete"]["bandwidth_hz"] for pp in per)
-        res = JointResult(g=g, tau_s=tau_s, kp=c.kp, ki=c.ki, bandwidth_hz=bw, per_plant=per,
-                          active=_active(per, sp), evaluations=evals,
-                          seconds=time.perf_counter() - t0)
-        if baseline is not None:
-            bd = predict_discrete(plants[0], baseline["g"], baseline["tau_s"],
-                                  baseline["kp"], baseline["ki"], timing)
-            res.baseline = {**baseline, "discrete": bd,
-                            "ratio": bw / bd["bandwidth_hz"]}
-        res.seconds = time.perf_counter() - t0
-        return res
-    raise DesignError("joint design: the best candidates failed the full-resolution check")
+def _confirm(plants: list[Plant], timing: BenchTiming, g: float, tau_s: float, kp: float,
+             ki: float, ref: dict[str, float], sp: JointSpec) -> list[dict[str, Any]]:
+    """Full-resolution figures of a design on every plant, beside the reference's."""
+    out = []
+    for p in plants:
+        m = discrete_model(p, g, tau_s, timing)
+        mr = discrete_model(p, ref["g"], ref["tau_s"], timing)
+        em = {f"{f:g}": triangle_em(m, kp, ki, f) for f in FREQS_HZ}
+        er = {f"{f:g}": triangle_em(mr, ref["kp"], ref["ki"], f) for f in FREQS_HZ}
+        d = predict_discrete(p, g, tau_s, kp, ki, timing)
+        dr = predict_discrete(p, ref["g"], ref["tau_s"], ref["kp"], ref["ki"], timing)
+        out.append({"plant": p.name, "e_m_pct": em, "paper_e_m_pct": er,
+                    "ratio": {k: em[k] / er[k] for k in em},
+                    "discrete": d, "paper_discrete": dr,
+                    "continuous": predict_continuous(p, g, tau_s, kp, ki)})
+    del sp
+    return out
+
+
+def _active(per_plant: list[dict[str, Any]], spec: JointSpec) -> list[str]:
+    out = []
+    for pp in per_plant:
+        d = pp["discrete"]
+        if d["gm_db"] - spec.gm_db < 0.5:
+            out.append(f"GM {d['gm_db']:.2f} dB on {pp['plant']}")
+        if d["pm_deg"] - spec.pm_deg < 1.0:
+            out.append(f"PM {d['pm_deg']:.1f} deg on {pp['plant']}")
+        if spec.peak_db - d["peak_db"] < 0.1:
+            out.append(f"peak {d['peak_db']:.2f} dB on {pp['plant']}")
+    return out
+
+
+def default_progress() -> TextIO | None:
+    """``sys.stderr`` when it is a terminal, else None."""
+    return sys.stderr if sys.stderr.isatty() else None
