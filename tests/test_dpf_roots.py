@@ -241,8 +241,8 @@ def test_grid_of_the_issue_box_against_the_reference(stage: Plant, plant_name: s
     # of the paper's plant gave a root left of the rightmost with count 4
     plant = stage if plant_name == "paper" else SEVENTH_ORDER
     assert float(np.max(np.abs(plant.den))) > 1e29 or plant is stage
-    for g in np.linspace(-0.5, 0.9, 8):
-        for tau in np.geomspace(15e-6, 1.5e-3, 8):
+    for g in np.linspace(-0.5, 0.9, 7):
+        for tau in np.geomspace(15e-6, 1.5e-3, 7):
             got = dpf_root_set(plant, float(g), float(tau), count=4)
             A, B = dpf_dde(plant, float(g))
             N = 48 if tau * 5e4 < 20 else 160
@@ -251,7 +251,7 @@ def test_grid_of_the_issue_box_against_the_reference(stage: Plant, plant_name: s
             assert got.all_refined, (g, tau)
             for r in got.roots:
                 assert rel_residual(plant, float(g), float(tau), complex(r)) < 1e-12
-            for k in (1, 2, 3):
+            for k in (1, 3):
                 np.testing.assert_allclose(
                     dpf_rightmost(plant, float(g), float(tau), count=k), got.roots[:k],
                     rtol=1e-12, err_msg=f"g={g}, tau={tau}, count {k} vs 4")

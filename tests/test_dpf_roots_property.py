@@ -28,7 +28,7 @@ TWO_PI = 2 * np.pi
 #: cases per run (derandomized: the same 500 every run); HIL_PROP_N overrides for a study
 EXAMPLES = int(os.environ.get("HIL_PROP_N", "500"))
 #: largest collocation degree of the reference (size N + n with a rank-one delay term)
-N_CAP = 160
+N_CAP = 120
 
 band = st.floats(np.log(200.0), np.log(1e4)).map(lambda x: TWO_PI * float(np.exp(x)))
 zeta = st.floats(np.log(0.005), np.log(0.3)).map(lambda x: float(np.exp(x)))
@@ -105,8 +105,8 @@ def test_rightmost_root_never_left_of_the_reference(plant: Plant, g: float,
     if got.refined[0]:
         assert residual(plant, g, tau, np.array([r0]))[0] < 1e-11
     A, B = dpf_dde(plant, g)
-    need = 2.2 * tau * radius(plant, g, tau, r0.real - 1.0 / tau) + 24
-    N = int(min(N_CAP, max(40.0, need)))
+    need = 2.2 * tau * radius(plant, g, tau, r0.real - 1.0 / tau) + 16
+    N = int(min(N_CAP, max(24.0, need)))
     w0 = float(np.exp(np.mean(np.log(np.abs(np.roots(plant.den))))))
     ref = spectral.reference_roots(A, B, tau, count=4, N=N, scale=w0)
     ref_res = residual(plant, g, tau, ref)

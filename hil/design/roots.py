@@ -76,7 +76,7 @@ STOP_MARGIN = 0.3
 #: shift the problem by the spectral abscissa of A when that times tau exceeds this
 SHIFT_AT = 20.0
 #: finest grid the automatic choice of m goes to
-MAX_M = 512
+MAX_M = 256
 #: kept for callers of the former interface: BRANCH_TOL of a Newton run's move
 BRANCH_TOL = 0.5
 
@@ -244,9 +244,25 @@ def _scaled(a: NDArray[np.float64], b: NDArray[np.float64], tau_s: float) -> tup
     NDArray[np.float64], NDArray[np.float64], float, float
 ]:
     """Scaled and balanced ``(A / w0, B / w0, w0 tau, w0)``."""
-    w0 = frequency_scale(a, b, tau_s)
-    ab, bb = grkm.balance(a / w0, b / w0)
-    return ab, bb, tau_s * w0, w0
+    return _scaled_eig(a, b, tau_s)[:4]
+
+
+def _scaled_eig(a: NDArray[np.float64], b: NDArray[np.float64], tau_s: float) -> tuple[
+    NDArray[np.float64], NDArray[np.float64], float, float, NDArray[np.complex128],
+    NDArray[np.complex128]
+]:
+    """As :func:`_scaled`, with ``eig(A')`` and ``eig(A' + B')`` of the scaled problem."""
+    ab, bb = grkm.balance(a, b)          # a diagonal similarity: the same for A / w0
+    ea = np.asarray(np.linalg.eigvals(ab), dtype=np.complex128)
+    eab = np.asarray(np.linalg.eigvals(ab + bb), dtype=np.complex128)
+    ev = np.abs(np.concatenate([ea, eab]))
+    big = float(np.max(ev)) if ev.size else 0.0
+    ev = ev[ev > 1e-12 * big] if big > 0 else ev[:0]
+    if ev.size:
+        w0 = float(np.exp(np.mean(np.log(ev))))
+    else:
+        w0 = 1.0 / tau_s if tau_s > 0 else 1.0
+    return ab / w0, bb / w0, tau_s * w0, w0, ea / w0, eab / w0
 
 
 def _newton_steps(a: NDArray[np.float64], b: NDArray[np.float64], tau: float,
@@ -479,10 +495,9 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
         raise ValueError(f"count: expected >= 1, got {count!r}")
     if not (np.isfinite(tau_s) and tau_s >= 0):
         raise ValueError(f"tau_s: expected a finite delay >= 0, got {tau_s!r}")
-    ab, bb, t, w0 = _scaled(a, b, float(tau_s))
+    ab, bb, t, w0, ea, ev0 = _scaled_eig(a, b, float(tau_s))
     if not np.any(bb) or t == 0.0:
         return _delay_free(ab, bb, t, count, w0)
-    ev0 = np.asarray(np.linalg.eigvals(ab + bb), dtype=np.complex128)
     rho = float(np.max(np.abs(ev0))) if ev0.size else 0.0
     if t * rho < 1e-6:
         z, conv, err = _newton(ab, bb, t, ev0)
@@ -494,17 +509,18 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
     # x = e^{sigma t} y instead, y' = (A - sigma I) y + B e^{-sigma tau} y(t - tau), whose
     # roots are those of x shifted by -sigma
     a0, b0 = ab, bb
-    sig = max(0.0, float(np.max(np.linalg.eigvals(ab).real)))
+    sig = max(0.0, float(np.max(ea.real)))
     if sig * t > SHIFT_AT:
         ab = ab - sig * np.eye(ab.shape[0])
         bb = bb * np.exp(-sig * t)
         ev0 = np.asarray(np.linalg.eigvals(ab + bb), dtype=np.complex128)
+        ea = ea - sig
     else:
         sig = 0.0
     if m is not None:
         return _shifted(_grkm_roots(ab, bb, t, int(m), count, w0)[0], sig * w0)
     norms = (float(np.linalg.norm(a0, 2)), float(np.linalg.norm(b0, 2)))
-    rho0 = max(float(np.max(np.abs(ev0))), float(np.max(np.abs(np.linalg.eigvals(ab)))))
+    rho0 = max(float(np.max(np.abs(ev0))), float(np.max(np.abs(ea))))
     m_ = _m_for(t * rho0)
     while True:
         res, ok = _grkm_roots(ab, bb, t, m_, count, w0)
