@@ -262,3 +262,15 @@ def test_backward_error_is_scale_free(stage: Plant) -> None:
     r = dpf_root_set(SEVENTH_ORDER, 0.3, 2e-4, count=2)
     assert np.all(backward_error(A, B, 2e-4, r.roots) < 1e-14)
     assert np.all(backward_error(A, B, 2e-4, r.roots * (1 + 1e-6)) > 1e-9)
+
+
+def test_a_failed_refinement_keeps_grkms_value_and_says_so() -> None:
+    # relative degree 1, a 6e6 rad/s pole of den - g num with tau = 4.4 ms: GRKM cannot
+    # resolve the loop on MAX_M intervals; the true rightmost root is 313.78 +/- j427.58
+    # (Chebyshev, residual 5e-18). The dominant multiplier is kept, flagged, not dropped.
+    plant = Plant.from_coeffs([-4.37751955e6, -5.27476551e10, 7.60942435e12, 1.20668766e17],
+                              [1.0, 1.11707896e5, 4.21820887e9, 5.83888690e13, 1.75948656e17])
+    rs = dpf_root_set(plant, 1.38002, 4.3859e-3, count=2)
+    assert not rs.all_refined and not rs.resolved
+    assert len(rs.warnings()) == 3 and "GRKM's value" in rs.warnings()[0]
+    assert rs.roots[0].real >= 313.0             # never left of the true rightmost

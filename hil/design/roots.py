@@ -535,7 +535,9 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
         if (ok and need <= m_) or m_ >= MAX_M:
             break
         m_ = min(MAX_M, max(need, m_ if ok else 2 * m_))
-    if need > m_:
+    # MAX_H_RHO on the largest scale: the bound of the roots that could lie right, and
+    # the delay-free poles (a stiff pole the grid does not resolve spoils the quadrature)
+    if max(t * (big + sig), t * rho0) > grkm.MAX_H_RHO * m_ * (1 + 1e-9):
         res = dataclasses.replace(res, resolved=False)
     return _shifted(res, sig * w0)
 
