@@ -37,7 +37,9 @@ def test_roots_g_zero_is_open_loop(capsys: pytest.CaptureFixture[str]) -> None:
     rc, out, _ = run(["design", "roots", "--plant", PLANT, "--g", "0", "--tau-s", "2e-4",
                       "--count", "3", "--json"], capsys)
     roots = json.loads(out)["roots"]
-    assert rc == 0 and roots[2] == pytest.approx({"re": -3548.229, "im": 0.0}, abs=1e-3)
+    assert rc == 0 and roots[2]["refined"] is True
+    assert {k: roots[2][k] for k in ("re", "im")} == pytest.approx({"re": -3548.229, "im": 0.0},
+                                                                abs=1e-3)
 
 
 @pytest.mark.parametrize("form", [["--target", "-3000,9769.9"], ["--target=-3000,9769.9"]])
@@ -85,3 +87,14 @@ def test_bad_target_text(capsys: pytest.CaptureFixture[str]) -> None:
     # a usage error is exit 2 with one line (and, with --json, the error object)
     assert main(["design", "dpf", "--plant", PLANT, "--target", "-3000", "--out", "x.yaml"]) == 2
     assert "expected RE,IM" in capsys.readouterr().err
+
+
+def test_roots_issue_10_example_count_4(capsys: pytest.CaptureFixture[str]) -> None:
+    # main gave -43763 first: the dominant multiplier's Newton run was dropped
+    rc, out, _ = run(["design", "roots", "--plant", PLANT, "--g", "0.12", "--tau-s", "1.3e-4",
+                      "--count", "4", "--json"], capsys)
+    got = json.loads(out)
+    assert rc == 0 and got["refined"] and got["resolved"] and got["warnings"] == []
+    assert got["roots"][0]["re"] == pytest.approx(-1762.894, abs=1e-3)
+    assert got["roots"][0]["im"] == pytest.approx(9626.007, abs=1e-3)
+    assert all(r["refined"] and r["residual"] < 1e-13 for r in got["roots"])
