@@ -300,7 +300,7 @@ def _backward_error(a: NDArray[np.float64], b: NDArray[np.float64], tau: float,
     fin = np.all(np.isfinite(M), axis=(1, 2))
     if np.any(fin):
         sv = np.linalg.svd(M[fin], compute_uv=False)
-        size = np.abs(z[fin]) + np.linalg.norm(a, 2) + np.linalg.norm(b, 2) * np.abs(e[fin])
+        size = np.abs(z[fin]) + np.linalg.norm(a) + np.linalg.norm(b) * np.abs(e[fin])
         out[fin] = sv[:, -1] / np.maximum(size, 1e-300)
     return out
 
@@ -322,7 +322,7 @@ def backward_error(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> ND
     Returns
     -------
     ndarray of float
-        ``sigma_min(M(z)) / (|z| + ||A'|| + ||B'|| |e^{-z tau'}|)`` with ``z = s / w0``
+        ``sigma_min(M(z)) / (|z| + ||A'||_F + ||B'||_F |e^{-z tau'}|)`` with ``z = s / w0``
         and ``A' = A / w0``, ``B' = B / w0``, ``tau' = w0 tau`` balanced: about machine
         precision at a root, of order one far from one.
     """
@@ -519,7 +519,7 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
         sig = 0.0
     if m is not None:
         return _shifted(_grkm_roots(ab, bb, t, int(m), count, w0)[0], sig * w0)
-    norms = (float(np.linalg.norm(a0, 2)), float(np.linalg.norm(b0, 2)))
+    norms = (float(np.linalg.norm(a0)), float(np.linalg.norm(b0)))   # >= the 2-norms
     rho0 = max(float(np.max(np.abs(ev0))), float(np.max(np.abs(ea))))
     m_ = _m_for(t * rho0)
     while True:
@@ -529,7 +529,7 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
         sigma = float(res.roots[-1].real) / w0 - STOP_MARGIN / t
         with np.errstate(over="ignore"):
             big = norms[0] + norms[1] * np.exp(-sigma * t)
-        if radius is not None:
+        if radius is not None and _m_for(t * (big + sig)) > m_:   # the sharper bound
             big = min(big, radius(sigma * w0) / w0)
         need = _m_for(t * (big + sig))
         if (ok and need <= m_) or m_ >= MAX_M:
@@ -740,16 +740,22 @@ def dpf_radius(plant: Plant, g: float, tau_s: float) -> Callable[[float], float]
         ``|g G(s)| >= 1 / (1 + e^{-sigma tau})``; with ``|num(s)| <= sum |b_k| |s|^k`` and
         ``|den(s)| >= prod (|s| - |p_i|)`` that fails beyond the returned radius.
     """
-    poles = np.abs(np.roots(plant.den)) if plant.order else np.zeros(0)
-    lead = float(plant.den[0])
-    nb = np.abs(np.asarray(plant.num, dtype=float)) * abs(g) / abs(lead)
-    top = float(np.max(poles)) if poles.size else 0.0
-    top = max(top, 1e-12)
-    grid = top * (1.0 + np.geomspace(1e-6, 1e9, 240))
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        val = np.polyval(nb, grid) / np.prod(grid[:, None] - poles[None, :], axis=1)
+    cache: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
+
+    def table() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        if not cache:
+            poles = np.abs(np.roots(plant.den)) if plant.order else np.zeros(0)
+            lead = float(plant.den[0])
+            nb = np.abs(np.asarray(plant.num, dtype=float)) * abs(g) / abs(lead)
+            top = max(float(np.max(poles)) if poles.size else 0.0, 1e-12)
+            grid = top * (1.0 + np.geomspace(1e-6, 1e9, 240))
+            with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+                val = np.polyval(nb, grid) / np.prod(grid[:, None] - poles[None, :], axis=1)
+            cache.append((grid, val))
+        return cache[0]
 
     def radius(sigma: float) -> float:
+        grid, val = table()
         with np.errstate(over="ignore"):
             c = 1.0 / (1.0 + np.exp(-sigma * tau_s))
         below = np.flatnonzero(val < c)
