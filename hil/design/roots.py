@@ -73,6 +73,9 @@ ACCEPT_MOVE = 0.25
 #: a multiplier whose ln|mu| / tau is this far (units of 1/tau) left of the count-th
 #: root cannot give a root to its right (ACCEPT_MOVE plus room for GRKM's error)
 STOP_MARGIN = 0.3
+#: GRKM grid: h |s| <= this for every root that could lie right of those returned (the
+#: Newton refinement makes them exact; GRKM only has to rank them and start Newton)
+H_RHO = 1.0
 #: shift the problem by the spectral abscissa of A when that times tau exceeds this
 SHIFT_AT = 20.0
 #: finest grid the automatic choice of m goes to
@@ -100,7 +103,7 @@ class RootSet:
     w0 : float
         Frequency scale, rad/s.
     resolved : bool
-        Whether the grid resolves (``h |s| <= MAX_H_RHO``) every root that could lie
+        Whether the grid resolves (``h |s| <= H_RHO``) every root that could lie
         right of the last one returned; ``False`` when that needed more than
         :data:`MAX_M` intervals (the ranking then rests on an under-resolved GRKM).
     """
@@ -471,7 +474,7 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
         How many roots to return; each member of a conjugate pair counts.
     m : int or None
         GRKM intervals (even); ``None``: automatic. The grid starts at
-        ``h max|eig| <= MAX_H_RHO`` (at least :data:`hil.design.grkm.DEFAULT_M`) and is
+        ``h max|eig| <= H_RHO`` (at least :data:`hil.design.grkm.DEFAULT_M`) and is
         raised (up to :data:`MAX_M`) until it resolves every root that could lie right of
         the ``count``-th one (``|s| <= ||A|| + ||B|| e^{-sigma tau}`` for ``Re s >= sigma``,
         or ``radius``), and doubled when the dominant multiplier's refinement fails.
@@ -525,7 +528,7 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
     while True:
         res, ok = _grkm_roots(ab, bb, t, m_, count, w0)
         # every root right of the count-th one (less the margin) has |z| <= R: GRKM must
-        # resolve those (h R <= MAX_H_RHO) for the ranking to be trusted
+        # resolve those (h R <= H_RHO) for the ranking to be trusted
         sigma = float(res.roots[-1].real) / w0 - STOP_MARGIN / t
         with np.errstate(over="ignore"):
             big = norms[0] + norms[1] * np.exp(-sigma * t)
@@ -535,18 +538,18 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
         if (ok and need <= m_) or m_ >= MAX_M:
             break
         m_ = min(MAX_M, max(need, m_ if ok else 2 * m_))
-    # MAX_H_RHO on the largest scale: the bound of the roots that could lie right, and
+    # H_RHO on the largest scale: the bound of the roots that could lie right, and
     # the delay-free poles (a stiff pole the grid does not resolve spoils the quadrature)
-    if max(t * (big + sig), t * rho0) > grkm.MAX_H_RHO * m_ * (1 + 1e-9):
+    if max(t * (big + sig), t * rho0) > H_RHO * m_ * (1 + 1e-9):
         res = dataclasses.replace(res, resolved=False)
     return _shifted(res, sig * w0)
 
 
 def _m_for(h_total: float) -> int:
-    """Even m >= DEFAULT_M with ``h_total / m <= MAX_H_RHO`` (at most MAX_M)."""
+    """Even m >= DEFAULT_M with ``h_total / m <= H_RHO`` (at most MAX_M)."""
     if not np.isfinite(h_total):
         return MAX_M
-    need = int(min(np.ceil(h_total / grkm.MAX_H_RHO), float(MAX_M)))
+    need = int(min(np.ceil(h_total / H_RHO), float(MAX_M)))
     need += need % 2
     return max(grkm.DEFAULT_M, need)
 
