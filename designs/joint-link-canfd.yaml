@@ -1,9 +1,6 @@
-# The joint design (hil.design.joint, full search, nominal + loaded stage) at the fastest Ts
-# the canfd link allows (benches/emulated-canfd.yaml derived by hil.suite.studies.link_study); made with
-# hil.suite.studies.link_design, used by `hil suite` when its Ts and delay match.
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-15T11:46:05Z'
+created_utc: '2026-12-15T12:23:54Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -15,20 +12,20 @@ plant:
   band_hz: [1.0, 4000.0]
   sensor_v_per_um: 0.148
   description: unloaded stage, first resonance near 1616 Hz (paper IV.D)
-dpf: {tau_s: 0.0008086793650793651, g: 0.08015}
-pi: {kp: 0.8002280690243917, ki: 1812.5196951164442, chosen_by: joint, model: discrete}
+dpf: {tau_s: 0.001492334045118394, g: 0.0016193964386067455}
+pi: {kp: 0.6205308423828255, ki: 2200.748595145311, chosen_by: joint, model: discrete}
 joint:
-  bandwidth_hz: 1058.0290795717403
-  evaluations: 77
-  seconds: 64.52270178500021
+  ratio: 0.1515708601978404
+  evaluations: 1667
+  seconds: 1.031813485999919
   plants: [stage-paper, stage-loaded]
   quick: false
 predictions:
-  continuous: {bandwidth_hz: 237.93355167406818, peak_db: 5.841698729628451, gm_db: 3.5881209736840525,
-    pm_deg: 93.03811826240171, rise_s: 0.000923459926820615, settling_s: 0.00447720217659604, overshoot_pct: 1.758491564091491,
-    stable: true, spectral_abscissa: -550.6977527962965}
-  discrete: {bandwidth_hz: 1058.0290795717403, peak_db: -6.233179013187865e-08, gm_db: 7.0988345222996685,
-    pm_deg: 69.1866475381516, rise_s: 0.0003939131185188592, settling_s: 0.0028026352331047928, overshoot_pct: 2.220446049250313e-14,
-    stable: true, spectral_abscissa: -1175.4407681807547}
-  bench: {file: suite-link-canfd, ts_s: 0.00015873015873015873, dpf_interp_order: 1,
-    link_delay_samples: 0, compute_delay_samples: 1}
+  continuous: {bandwidth_hz: 330.35017760621827, flat_band_hz: 160.95950362801798, peak_db: 1.4250917739360767,
+    gm_db: 5.4504356382115615, pm_deg: 80.48201244311271, rise_s: 0.0008987474189409864, settling_s: 0.0030503805617285123,
+    overshoot_pct: 1.8371824041312212, stable: true, spectral_abscissa: -799.6154936189754}
+  discrete: {bandwidth_hz: 762.8262376242616, flat_band_hz: 598.8600030965581, peak_db: 0.5019926601883286,
+    gm_db: 7.249960959426903, pm_deg: 56.83456043883314, rise_s: 0.00042334509406172157, settling_s: 0.0018003773873201982,
+    overshoot_pct: 9.341970887735208, stable: true, spectral_abscissa: -2229.7295690073142}
+  bench: {file: link study on benches/emulated-canfd.yaml, ts_s: 0.00016666666666666666, dpf_interp_order: 1, link_delay_samples: 0,
+    compute_delay_samples: 1}

@@ -1,9 +1,6 @@
-# The joint design (hil.design.joint, full search, nominal + loaded stage) at the fastest Ts
-# the ideal link allows (benches/emulated.yaml derived by hil.suite.studies.link_study); made with
-# hil.suite.studies.link_design, used by `hil suite` when its Ts and delay match.
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-15T11:45:00Z'
+created_utc: '2026-12-15T12:23:52Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -15,20 +12,20 @@ plant:
   band_hz: [1.0, 4000.0]
   sensor_v_per_um: 0.148
   description: unloaded stage, first resonance near 1616 Hz (paper IV.D)
-dpf: {tau_s: 0.0003716875, g: 0.220774}
-pi: {kp: 0.6030220456708557, ki: 3068.3872372974524, chosen_by: joint, model: discrete}
+dpf: {tau_s: 0.000262984314332119, g: 0.18419036383706122}
+pi: {kp: 0.4430574220653709, ki: 3373.2615931349396, chosen_by: joint, model: discrete}
 joint:
-  bandwidth_hz: 1037.8281530916006
-  evaluations: 96
-  seconds: 87.13935872499997
+  ratio: 0.5679557980927146
+  evaluations: 1681
+  seconds: 1.826233701000092
   plants: [stage-paper, stage-loaded]
   quick: false
 predictions:
-  continuous: {bandwidth_hz: 1090.1623025320303, peak_db: -1.627517548515172e-06, gm_db: 7.763424717963128,
-    pm_deg: 68.61491717683846, rise_s: 0.0003309337639431115, settling_s: 0.0017415648179283185, overshoot_pct: 0.1583404272415212,
-    stable: true, spectral_abscissa: -1725.9021272421605}
-  discrete: {bandwidth_hz: 1037.8281530916006, peak_db: -1.1081636944808901e-07, gm_db: 8.041500983108033,
-    pm_deg: 64.50973876361847, rise_s: 0.00032610908702435397, settling_s: 0.0017611784404466865, overshoot_pct: 2.5178076737436994,
-    stable: true, spectral_abscissa: -1731.6171271345088}
-  bench: {file: suite-link-ideal, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0,
+  continuous: {bandwidth_hz: 1001.4747072183358, flat_band_hz: 610.2174528436163, peak_db: 0.03683685811992173,
+    gm_db: 7.943873839946962, pm_deg: 60.921408438896336, rise_s: 0.0003427036697124098, settling_s: 0.001513298279157092,
+    overshoot_pct: 3.6576310535555434, stable: true, spectral_abscissa: -2135.068643042045}
+  discrete: {bandwidth_hz: 983.3341209702143, flat_band_hz: 725.8562303281549, peak_db: 0.38747392964596533,
+    gm_db: 8.06587216758925, pm_deg: 57.133939817836946, rise_s: 0.0003372030125232071, settling_s: 0.0014726584326173796,
+    overshoot_pct: 7.764499164647609, stable: true, spectral_abscissa: -2424.0380669424794}
+  bench: {file: link study on benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0,
     compute_delay_samples: 0}

@@ -1,6 +1,6 @@
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-14T16:35:36Z'
+created_utc: '2026-12-15T12:22:44Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -13,32 +13,38 @@ plant:
   sensor_v_per_um: 0.148
   description: unloaded stage, first resonance near 1616 Hz (paper IV.D)
 dpf:
-  tau_s: 0.00043011
-  g: 0.160445
-  root: {re: -1629.1444322759132, im: 10321.299433433693}
+  tau_s: 0.000262984314332119
+  g: 0.18419036383706122
+  root: {re: -2319.8246982728074, im: 9978.375931397257}
   residual: null
   rightmost_confirmed: true
   method:
     name: joint
     plants: [stage-paper, stage-loaded]
+    objective: worst e_m(100, 250 Hz) / paper's, over the plants
     gm_db_min: 6.0
-    pm_deg_min: 60.0
-    peak_db_max: 1.0
+    pm_deg_min: 45.0
+    peak_db_max: 2.0
     bench: benches/emulated.yaml
-pi: {kp: 0.7190047231481458, ki: 2575.659249906675, gm_db_min: 6.0, pm_deg_min: 60.0, chosen_by: joint,
-  model: discrete, peak_db_max: 1.0}
+pi: {kp: 0.4430574220653709, ki: 3373.2615931349396, gm_db_min: 6.0, pm_deg_min: 45.0, chosen_by: joint,
+  model: discrete, peak_db_max: 2.0}
 predictions:
-  continuous: {bandwidth_hz: 664.2937765441122, peak_db: 0.3272993408215026, gm_db: 6.072226718615806, pm_deg: 79.2467933680735,
-    rise_s: 0.00036831782718769416, settling_s: 0.0023776317084720803, overshoot_pct: 0.7039144861376467, stable: true,
-    spectral_abscissa: -1071.9690927463894}
-  discrete: {bandwidth_hz: 1597.1482731886645, peak_db: -3.40644440234489e-07, gm_db: 6.592843407678302, pm_deg: 75.79564203290751,
-    rise_s: 0.00034757788028467464, settling_s: 0.0023796801215747554, overshoot_pct: 0.5184575067631592, stable: true,
-    spectral_abscissa: -1156.0187030063876}
+  continuous: {bandwidth_hz: 1001.4747072183358, flat_band_hz: 610.2174528436163, peak_db: 0.03683685811992173,
+    gm_db: 7.943873839946962, pm_deg: 60.921408438896336, rise_s: 0.0003427036697124098, settling_s: 0.001513298279157092,
+    overshoot_pct: 3.6576310535555434, stable: true, spectral_abscissa: -2135.068643042045}
+  discrete: {bandwidth_hz: 983.3341209702143, flat_band_hz: 725.8562303281549, peak_db: 0.38747392964596533,
+    gm_db: 8.06587216758925, pm_deg: 57.133939817836946, rise_s: 0.0003372030125232071, settling_s: 0.0014726584326173796,
+    overshoot_pct: 7.764499164647609, stable: true, spectral_abscissa: -2424.0380669424794}
   bench: {file: benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0, compute_delay_samples: 0}
 joint:
-  bandwidth_hz: 1374.738766178768
-  active_constraints: [passband ripple 0.99 dB on stage-paper, GM 6.05 dB on stage-loaded, passband ripple
-      0.97 dB on stage-loaded]
-  evaluations: 98
-  seconds: 15.050121005000165
-  baseline_ratio: 1.7954338942690249
+  ratio: 0.5679557980927146
+  active_constraints: [GM 6.00 dB on stage-loaded]
+  evaluations: 1681
+  seconds: 1.6091973610000423
+  e_m_pct:
+    stage-paper: {'100': 1.2639331068623805, '250': 3.166339484342673}
+    stage-loaded: {'100': 1.0892689018117254, '250': 2.7519225875809794}
+  paper_e_m_pct:
+    stage-paper: {'100': 2.2282327607783614, '250': 5.5749751916887575}
+    stage-loaded: {'100': 1.9343404082215434, '250': 4.846519121811868}
+  pi_alone: {kp: 0.2960641259903256, ki: 3057.28989695597, ratio: 0.6701351833115393}

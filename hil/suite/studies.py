@@ -50,7 +50,8 @@ from hil.review.report import Reviewed, Table, review
 from hil.review.signals import best_shift
 
 #: the period the link's Ts must divide: the 100 Hz triangle's, s
-T100_S = 0.01
+#: the common period of the 100 Hz and 250 Hz triangles' sample grids, s
+WHOLE_S = 0.002
 
 Progress = Callable[[str], None]
 
@@ -83,12 +84,13 @@ def derived_bench(base: Bench, out_dir: Path, name: str, ts_s: float | None = No
 
 def fastest_ts(bench: Bench) -> float:
     """The fastest Ts the bench's link budget allows with a whole number of samples in
-    10 ms (the 100 Hz period); the bench's own Ts on an ideal link."""
+    2 ms (so in the periods of the 100 Hz and the 250 Hz triangle, which the joint design
+    scores); the bench's own Ts on an ideal link."""
     b = budget(box_config(bench), bench.ts_s)
     if b.max_rate_hz is None:
         return bench.ts_s
-    n = math.floor(T100_S * b.max_rate_hz + 1e-9)
-    return T100_S / n
+    n = math.floor(WHOLE_S * b.max_rate_hz + 1e-9)
+    return WHOLE_S / n
 
 
 # ---------------------------------------------------------------- helpers
@@ -308,14 +310,17 @@ def link_design(key: str, bench: Bench, design_dir: Path, loaded: Plant, logs: P
             return d, str(p)
     plant = load_plant(Path(str(bench.emulator["plant"])) if bench.emulator else
                        design_dir / "stage-paper.yaml")
-    spec = (JointSpec(grid=(4, 4), starts=1, max_evals=12) if quick else JointSpec())
+    spec = (JointSpec(popsize=4, maxiter=6, local_evals=30, freq_points=300) if quick
+            else JointSpec())
     progress(f"  joint design for {key} at Ts = {t.ts_s * 1e6:.2f} us "
              f"({'quick' if quick else 'full'} search)")
-    res = joint_design([plant, loaded], t, spec, baseline=paper_values.GAINS["pi+dpf"])
+    res = joint_design([plant, loaded], t, spec,
+                       paper={k: float(paper_values.GAINS["pi+dpf"][k])
+                              for k in ("g", "tau_s", "kp", "ki")})
     sections: dict[str, Any] = {
         "dpf": {"tau_s": res.tau_s, "g": res.g},
         "pi": {"kp": res.kp, "ki": res.ki, "chosen_by": "joint", "model": "discrete"},
-        "joint": {"bandwidth_hz": res.bandwidth_hz, "evaluations": res.evaluations,
+        "joint": {"ratio": res.ratio, "evaluations": res.evaluations,
                   "seconds": res.seconds, "plants": [plant.name, loaded.name],
                   "quick": quick},
     }
