@@ -1,6 +1,6 @@
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-15T12:23:55Z'
+created_utc: '2026-12-15T12:28:35Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -12,20 +12,21 @@ plant:
   band_hz: [1.0, 4000.0]
   sensor_v_per_um: 0.148
   description: unloaded stage, first resonance near 1616 Hz (paper IV.D)
-dpf: {tau_s: 0.0003295000326398377, g: 0.015434805017003209}
-pi: {kp: 0.5364030411668896, ki: 1452.5229970627672, chosen_by: joint, model: discrete}
+dpf: {tau_s: 0.00034416884939139804, g: 0.03141573310913063}
+pi: {kp: 0.5339771166452493, ki: 1443.6633560438538, chosen_by: joint, model: discrete}
 joint:
-  ratio: 0.07511645478983284
+  ratio: 0.07548556577462014
   evaluations: 1671
-  seconds: 1.0899777790000371
+  seconds: 1.5489714519999325
   plants: [stage-paper, stage-loaded]
   quick: false
 predictions:
-  continuous: {bandwidth_hz: 181.99724888518907, flat_band_hz: 88.64223837556662, peak_db: -1.612848124155933e-05,
-    gm_db: 7.038732768733946, pm_deg: 88.80612030158093, rise_s: 0.0016431011083542905, settling_s: 0.0037653164906006863,
-    overshoot_pct: 0.0, stable: true, spectral_abscissa: -950.1195500641564}
-  discrete: {bandwidth_hz: 459.5433719957857, flat_band_hz: 381.17951038169616, peak_db: 0.4217736546255101,
-    gm_db: 7.657408798223143, pm_deg: 57.626858668391904, rise_s: 0.0007897367374370539, settling_s: 0.002616797751840018,
-    overshoot_pct: 9.659165310795025, stable: true, spectral_abscissa: -1221.4038750052296}
+  continuous: {bandwidth_hz: 180.42457454497548, flat_band_hz: 87.69611922122168, peak_db: -1.6497782353595023e-05,
+    gm_db: 7.299843116366588, pm_deg: 89.05986857593905, rise_s: 0.0016839445427099058, settling_s: 0.00377296371912533,
+    overshoot_pct: 0.0, stable: true, spectral_abscissa: -1003.6226797748791}
+  discrete: {bandwidth_hz: 457.72196042881376, flat_band_hz: 381.96100633425704, peak_db: 0.41632871087442047,
+    gm_db: 7.651015505554673, pm_deg: 57.8255488153053, rise_s: 0.0007936774979480616, settling_s: 0.002603369830563469,
+    overshoot_pct: 9.661327446301904, stable: true, spectral_abscissa: -1239.2401490666325, gm_plant_input_db: 7.495677682987976,
+    pm_plant_input_deg: 57.38905692661308}
   bench: {file: link study on benches/emulated-can1m.yaml, ts_s: 0.0003333333333333333, dpf_interp_order: 1, link_delay_samples: 0,
     compute_delay_samples: 1}

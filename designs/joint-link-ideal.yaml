@@ -1,6 +1,6 @@
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-15T12:23:52Z'
+created_utc: '2026-12-15T12:28:32Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -12,20 +12,21 @@ plant:
   band_hz: [1.0, 4000.0]
   sensor_v_per_um: 0.148
   description: unloaded stage, first resonance near 1616 Hz (paper IV.D)
-dpf: {tau_s: 0.000262984314332119, g: 0.18419036383706122}
-pi: {kp: 0.4430574220653709, ki: 3373.2615931349396, chosen_by: joint, model: discrete}
+dpf: {tau_s: 9.796845131161794e-05, g: 0.39556604364434766}
+pi: {kp: 0.27394008475747367, ki: 3041.4437515202526, chosen_by: joint, model: discrete}
 joint:
-  ratio: 0.5679557980927146
+  ratio: 0.6533598198480738
   evaluations: 1681
-  seconds: 1.826233701000092
+  seconds: 2.122663940000166
   plants: [stage-paper, stage-loaded]
   quick: false
 predictions:
-  continuous: {bandwidth_hz: 1001.4747072183358, flat_band_hz: 610.2174528436163, peak_db: 0.03683685811992173,
-    gm_db: 7.943873839946962, pm_deg: 60.921408438896336, rise_s: 0.0003427036697124098, settling_s: 0.001513298279157092,
-    overshoot_pct: 3.6576310535555434, stable: true, spectral_abscissa: -2135.068643042045}
-  discrete: {bandwidth_hz: 983.3341209702143, flat_band_hz: 725.8562303281549, peak_db: 0.38747392964596533,
-    gm_db: 8.06587216758925, pm_deg: 57.133939817836946, rise_s: 0.0003372030125232071, settling_s: 0.0014726584326173796,
-    overshoot_pct: 7.764499164647609, stable: true, spectral_abscissa: -2424.0380669424794}
+  continuous: {bandwidth_hz: 693.9333403988162, flat_band_hz: 500.00811041604413, peak_db: 0.16611457881936437,
+    gm_db: 9.091939432028077, pm_deg: 59.79994098183482, rise_s: 0.0004169548893960618, settling_s: 0.001722911510659528,
+    overshoot_pct: 6.45908203411274, stable: true, spectral_abscissa: -1852.57436583989}
+  discrete: {bandwidth_hz: 740.2385935381852, flat_band_hz: 567.7655899516179, peak_db: 0.4770752507226223,
+    gm_db: 9.116756033873187, pm_deg: 56.58284802918267, rise_s: 0.000409203017879177, settling_s: 0.0017477606346066935,
+    overshoot_pct: 7.88185305185205, stable: true, spectral_abscissa: -2212.6712446393412, gm_plant_input_db: 7.377855050788349,
+    pm_plant_input_deg: 53.38973126302993}
   bench: {file: link study on benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0,
     compute_delay_samples: 0}

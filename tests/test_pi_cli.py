@@ -38,8 +38,8 @@ def test_check_json_keys_and_design_facts(capsys: pytest.CaptureFixture[str]) ->
                  "--json"]) == 0
     out = _json(capsys)
     assert set(out) == {"continuous", "discrete"}
-    for side in out.values():
-        assert set(side) == set(PREDICTION_KEYS)
+    assert set(out["continuous"]) == set(PREDICTION_KEYS)
+    assert set(out["discrete"]) == {*PREDICTION_KEYS, "gm_plant_input_db", "pm_plant_input_deg"}
     ct = out["continuous"]
     assert ct["bandwidth_hz"] == pytest.approx(721, rel=0.01)
     assert ct["gm_db"] == pytest.approx(9.5, abs=0.2)

@@ -162,3 +162,26 @@ def test_link_delay_from_bench(tmp_path: Path) -> None:
     box["link"] = {"delay_samples": -1}
     with pytest.raises(DesignError, match=r"box\.link\.delay_samples"):
         replace(bench, box=box).timing()
+
+
+@pytest.mark.parametrize("compute", [1, 0])
+def test_plant_input_margins_against_the_closed_loop_eigenvalues(plant: Plant,
+                                                                 compute: int) -> None:
+    """The loop broken at the plant input: design.md gives GM 5.9 dB, PM 48.8 deg for the
+    paper's gains with one sample of computation delay. Independently, the plant scaled by
+    the gain margin (an actuator gain error, which both PI and DPF see) puts the sampled
+    closed loop's spectral radius on the unit circle: just below it stable, above unstable."""
+    timing = BenchTiming(TS, compute_delay_samples=compute)
+    out = predict_dt.predict_discrete(plant, G_PAPER, TAU_PAPER, 0.3, 2800.0, timing)
+    if compute == 1:
+        assert out["gm_plant_input_db"] == pytest.approx(5.9, abs=0.05)
+        assert out["pm_plant_input_deg"] == pytest.approx(48.8, abs=0.05)
+    k = 10 ** (out["gm_plant_input_db"] / 20)
+    rho = []
+    for scale in (k * 0.999, k * 1.001):
+        p = Plant(np.asarray(plant.num) * scale, plant.den, name="scaled")
+        rho.append(predict_dt.closed_loop(p, G_PAPER, TAU_PAPER, 0.3, 2800.0,
+                                          timing).spectral_radius())
+    assert rho[0] < 1.0 < rho[1]
+    # the outer-loop margin (DPF loop closed) is a different, larger figure here
+    assert out["gm_db"] > out["gm_plant_input_db"] + 1.0

@@ -61,6 +61,12 @@ def _print_table(pred: dict[str, Any]) -> None:
             else:
                 row.append(f"{v:14.4f}")
         print(f"{k:20s}{''.join(row)}")
+    d = pred["discrete"]
+    if "gm_plant_input_db" in d:        # the sampled loop broken at the plant input
+        print(f"{'gm_plant_input_db':20s}{'-':>14s}{d['gm_plant_input_db']:14.4f}")
+        print(f"{'pm_plant_input_deg':20s}{'-':>14s}{d['pm_plant_input_deg']:14.4f}")
+        print("  (gm_db/pm_deg: the outer loop C P with the DPF loop closed; *_plant_input: "
+              "the loop (C - F) Gd an actuator error sees)")
 
 
 def bench_warnings(pred: dict[str, Any], gm_db: float, pm_deg: float,

@@ -43,6 +43,7 @@ from hil.design.predict_dt import (
     discrete_model,
     predict_discrete,
     zoh,
+    zoh_response,
 )
 from hil.design.tracking import triangle, triangle_em
 from hil.errors import DesignError
@@ -60,9 +61,10 @@ class JointSpec:
     Attributes
     ----------
     gm_db : float
-        Smallest gain margin of the discrete loop gain, dB, on every plant.
+        Smallest gain margin, dB, on every plant, of both the outer loop ``C P`` (the DPF
+        loop closed) and the loop broken at the plant input ``(C - Fd) Gd``.
     pm_deg : float
-        Smallest phase margin, deg, on every plant.
+        Smallest phase margin, deg, on every plant, of the same two loops.
     peak_db : float
         Largest closed-loop peak ``max |T|``, dB, on every plant.
     g_range : tuple of float
@@ -172,6 +174,11 @@ class _Loop:
             start += w.size
         self.w = np.concatenate(ws)
         self.n = n
+        # Gd on the analysis grid (no DPF in it): the loop broken at the plant input is
+        # L_in = (C - Fd) Gd = C Gd - 1 + Gd / P, from the outer plant P = Gd / (1 - Gd Fd)
+        z = np.exp(1j * self.grid * ts)
+        self.gd = np.asarray(zoh_response(self.zd, z) * z ** (-timing.delay_samples),
+                             dtype=np.complex128)
         self._idx = {p: (np.arange(p)[None, :] - np.arange(p + 1)[:, None]) % p
                      for p in {r.size for r, _, _ in self.tri}}
 
@@ -182,11 +189,15 @@ class _Loop:
 
     def figures(self, pw: NDArray[np.complex128], iw: NDArray[np.complex128], kp: float,
                 ki: float) -> tuple[float, float, float, list[float]]:
-        """(GM dB, PM deg, peak dB, e_m % per triangle) from the grid."""
+        """(GM dB, PM deg, peak dB, e_m % per triangle) from the grid; the margins are the
+        smaller of the outer loop's (``C P``) and the plant input's (``(C - Fd) Gd``)."""
         lg = (kp + ki * iw) * pw
         t = lg / (1.0 + lg)
         g = lg[:self.n]
         gm, pm = _grid_margins(g)
+        c = kp + ki * iw[:self.n]
+        gm_in, pm_in = _grid_margins(c * self.gd - 1.0 + self.gd / pw[:self.n])
+        gm, pm = min(gm, gm_in), min(pm, pm_in)
         peak = float(20 * np.log10(np.max(np.abs(t[:self.n]))))
         ems = []
         for r, spec, sl in self.tri:
@@ -329,7 +340,8 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
     best = objective(g, tau_s, kp, ki)
     if best >= 10.0:
         raise DesignError("joint design: no (g, tau, kp, ki) in the search box meets the "
-                          f"GM >= {sp.gm_db} dB, PM >= {sp.pm_deg} deg, peak <= {sp.peak_db} dB "
+                          f"GM >= {sp.gm_db} dB, PM >= {sp.pm_deg} deg (outer loop and plant "
+                          f"input), peak <= {sp.peak_db} dB "
                           "constraints with a stable sampled loop on every plant")
     per = _confirm(plants, timing, g, tau_s, kp, ki, ref, sp)
     pi_per = _confirm(plants, timing, 0.0, 0.0, pkp, pki, ref, sp)
@@ -373,10 +385,12 @@ def _active(per_plant: list[dict[str, Any]], spec: JointSpec) -> list[str]:
     out = []
     for pp in per_plant:
         d = pp["discrete"]
-        if d["gm_db"] - spec.gm_db < 0.5:
-            out.append(f"GM {d['gm_db']:.2f} dB on {pp['plant']}")
-        if d["pm_deg"] - spec.pm_deg < 1.0:
-            out.append(f"PM {d['pm_deg']:.1f} deg on {pp['plant']}")
+        for where, gk, pk in (("", "gm_db", "pm_deg"),
+                              (" at the plant input", "gm_plant_input_db", "pm_plant_input_deg")):
+            if d[gk] - spec.gm_db < 0.5:
+                out.append(f"GM{where} {d[gk]:.2f} dB on {pp['plant']}")
+            if d[pk] - spec.pm_deg < 1.0:
+                out.append(f"PM{where} {d[pk]:.1f} deg on {pp['plant']}")
         if spec.peak_db - d["peak_db"] < 0.1:
             out.append(f"peak {d['peak_db']:.2f} dB on {pp['plant']}")
     return out

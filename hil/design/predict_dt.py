@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.signal import cont2discrete
 
 from hil.design.fracdelay import DelayTaps, delay_taps
@@ -35,6 +35,7 @@ from hil.design.locus import (
     CArr,
     FArr,
     FreqModel,
+    RespFn,
     bandwidth,
     flat_band,
     loop_margins,
@@ -204,6 +205,73 @@ def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
             "taps": None if taps is None else {"first": taps.first,
                                                 "taps": [float(x) for x in taps.taps]}}
     return FreqModel("discrete", outer, integ, w, ts_s=ts, info=info)
+
+
+@dataclass(frozen=True)
+class InputLoopModel(FreqModel):
+    """The sampled loop broken at the plant input: ``L_in = (C - Fd) Gd``.
+
+    ``u = C (r - y) + Fd y`` (PI and DPF both act at the DAC), so the loop an actuator
+    gain error or delay sees is ``(C - Fd) Gd``; ``1 + L_in = (1 - Gd Fd)(1 + C P)``, the
+    same characteristic equation as the outer loop's, but other margins.
+
+    Attributes
+    ----------
+    dpf : callable
+        ``Fd(w)``, the DPF's response at ``z = e^{j w Ts}`` (zero for PI alone);
+        ``outer`` is ``Gd`` here (computation and link delay included).
+    """
+
+    dpf: RespFn | None = None
+
+    def loop(self, kp: float, ki: float, w: ArrayLike | None = None) -> CArr:
+        """``L_in = (kp + ki I - Fd) Gd`` at ``w`` (default the grid)."""
+        ww = self.w_grid if w is None else np.asarray(w, dtype=float)
+        fd = self.dpf(ww) if self.dpf is not None else 0.0
+        return np.asarray((kp + ki * self.integ(ww) - fd) * self.outer(ww),
+                          dtype=np.complex128)
+
+
+def input_loop_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
+                     n: int = 4000) -> InputLoopModel:
+    """The sampled loop broken at the plant input, on the grid of :func:`discrete_model`.
+
+    Parameters
+    ----------
+    plant : Plant
+        The stage model ``G``.
+    g, tau_s : float
+        DPF gain (V/V) and delay (s); ``g = 0``: PI alone.
+    timing : BenchTiming
+        The bench's timing, as for :func:`discrete_model`.
+    n : int
+        Grid points up to the Nyquist frequency.
+
+    Returns
+    -------
+    InputLoopModel
+        Its :meth:`~InputLoopModel.loop` is ``(C - Fd) Gd``; margins by
+        :func:`hil.design.locus.loop_margins`.
+    """
+    base = discrete_model(plant, g, tau_s, timing, n=n)
+    ts = timing.ts_s
+    zd = zoh(plant, ts)
+    taps = _taps(g, tau_s, timing)
+    fir = taps.as_fir() if taps is not None else np.zeros(1)
+    delay = timing.delay_samples
+
+    def gd(ww: FArr) -> CArr:
+        z = np.exp(1j * np.asarray(ww, float) * ts)
+        return np.asarray(zoh_response(zd, z) * z ** (-delay), dtype=np.complex128)
+
+    def fd(ww: FArr) -> CArr:
+        z = np.exp(1j * np.asarray(ww, float) * ts)
+        if taps is None:
+            return np.zeros_like(z)
+        return np.asarray(g * (1.0 - np.polyval(fir[::-1], 1.0 / z)), dtype=np.complex128)
+
+    return InputLoopModel("discrete", gd, base.integ, base.w_grid, ts_s=ts,
+                          info={**base.info, "broken_at": "plant input"}, dpf=fd)
 
 
 @dataclass(frozen=True)
@@ -390,7 +458,9 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     dict
         ``bandwidth_hz`` (-3 dB of ``|T(e^{j w Ts})|``; Nyquist if never below),
         ``flat_band_hz`` (+/-1 dB, :func:`hil.design.locus.flat_band`),
-        ``peak_db``, ``gm_db``, ``pm_deg`` (of the discrete loop gain), ``rise_s``,
+        ``peak_db``, ``gm_db``, ``pm_deg`` (of the outer loop gain ``C P``, the DPF loop
+        closed), ``gm_plant_input_db``, ``pm_plant_input_deg`` (the loop broken at the plant
+        input, :func:`input_loop_model`), ``rise_s``,
         ``settling_s``, ``overshoot_pct`` (from the simulated recurrence; None when
         unstable), ``stable`` (``max |eig| < 1``) and ``spectral_abscissa``
         (``ln max |eig| / Ts``, 1/s, the continuous-equivalent decay rate).
@@ -412,6 +482,9 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
         "gm_db": m.gm_db,
         "pm_deg": m.pm_deg,
     }
+    mi = loop_margins(input_loop_model(plant, g, tau_s, timing), kp, ki)
+    out["gm_plant_input_db"] = mi.gm_db
+    out["pm_plant_input_deg"] = mi.pm_deg
     steps: StepFigures | None = None
     if stable:
         t, y = step_response(cl)
@@ -454,7 +527,8 @@ def loop_predictions(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     ct = predict_continuous(plant, g, tau_s, kp, ki)
     dt = predict_discrete(plant, g, tau_s, kp, ki, timing)
     return {"continuous": {k: ct[k] for k in PREDICTION_KEYS},
-            "discrete": {k: dt[k] for k in PREDICTION_KEYS},
+            "discrete": {k: dt[k] for k in (*PREDICTION_KEYS, "gm_plant_input_db",
+                                                 "pm_plant_input_deg")},
             "bench": {"file": bench_file, "ts_s": timing.ts_s,
                       "dpf_interp_order": timing.interp_order,
                       "link_delay_samples": timing.link_delay_samples,
