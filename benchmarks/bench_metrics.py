@@ -1,16 +1,26 @@
-"""Metrics speed: a 60 s run at 20 kHz (1.2 M steps, /loop + /timing), read and reviewed.
+"""Metrics speed and memory: 60 s and 600 s runs at 20 kHz, read and reviewed.
 
-Target (issue 6): read + every metric of a 60 s log at 20 kHz in <= 2 s on this
-machine. Printed side by side: our reader against the mcap library's own reader
-(one message at a time) on the same file, and each metric's time.
+Targets (issue 6, issue 11): read + every metric of a 60 s log at 20 kHz in <= 2 s on
+this machine, with the recorder's CRCs written and checked; ``hil metrics`` on a
+10-minute 20 kHz log in <= 1.5 GB. Printed side by side: our reader against the mcap
+library's own reader (one message at a time) on the same file, each metric's time, and
+the peak memory (VmHWM of a ``hil metrics`` subprocess)
+against the log's length.
 
-    .venv/bin/python benchmarks/bench_metrics.py [--seconds 60]
+The logs are synthetic, written by the project's recorder in blocks of steps
+(:meth:`hil.log.recorder.Recorder.loop_block`): a 1 Hz triangle and white noise, 60 s
+with ``/timing`` (a real-time run), and a 600 s lockstep triangle (``/loop`` only, as
+the 1.26 GB log of issue 11).
+
+    .venv/bin/python benchmarks/bench_metrics.py [--seconds 60] [--long-seconds 600]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -26,33 +36,43 @@ from hil.log.recorder import Recorder
 from hil.review import metrics
 
 TS_NS = 50_000
+BLOCK = 1_000_000        # steps generated at a time (bounds the writer's memory)
 
 
-def write_log(path: Path, seconds: float, kind: str) -> int:
+def write_log(path: Path, seconds: float, kind: str, timing: bool = True) -> int:
     """A synthetic run through the project's recorder: 1 Hz triangle or white noise."""
     n = round(seconds / (TS_NS * 1e-9))
-    k = np.arange(n)
     rng = np.random.default_rng(1)
     if kind == "triangle":
-        ph = (k % 20_000) / 20_000
-        r = 20.0 - 5.0 + 10.0 * (1.0 - np.abs(2.0 * ph - 1.0))
-        y = np.roll(r, 37) + 0.002 * rng.standard_normal(n)
-        params = {"kind": "triangle", "freq_hz": 1.0, "t_start_s": 0.0, "duration_s": seconds}
+        params: dict[str, Any] = {"kind": "triangle", "freq_hz": 1.0, "t_start_s": 0.0,
+                                  "duration_s": seconds}
     else:
-        r = 20.0 + 0.2 * rng.standard_normal(n)
-        y = np.convolve(r - 20.0, np.exp(-np.arange(40) / 6.0) / 6.2, "full")[:n] + 20.0
         params = {"kind": "noise", "band_hz": [1.0, 5000.0], "t_start_s": 0.0,
                   "duration_s": seconds}
-    lat = rng.integers(0, 20_000, n)
+    kern = np.exp(-np.arange(40) / 6.0) / 6.2
+    tail = np.zeros(39)
     with Recorder(path, 1_765_000_000_000_000_000, TS_NS) as rec:
         rec.metadata("hil.run", {"run_id": path.stem, "experiment": kind, "controller": "pi+dpf",
                                  "params": json.dumps(params), "ts_s": "5e-05",
-                                 "pacing": "realtime"})
-        rl, yl = r.tolist(), y.tolist()
-        for i in range(n):
-            rv, yv = rl[i], yl[i]
-            rec.loop(i, rv * 0.148, yv * 0.148, (rv - yv) * 0.148, 0.0, 0.0, 0.0, rv, yv, 0, 0)
-            rec.timing(i, i * TS_NS + int(lat[i]), 3000, int(lat[i]), 0)
+                                 "pacing": "realtime" if timing else "lockstep"})
+        for k0 in range(0, n, BLOCK):
+            k = np.arange(k0, min(n, k0 + BLOCK))
+            if kind == "triangle":
+                ph = ((k - 37) % 20_000) / 20_000
+                r = 15.0 + 10.0 * (1.0 - np.abs(2.0 * ((k % 20_000) / 20_000) - 1.0))
+                y = 15.0 + 10.0 * (1.0 - np.abs(2.0 * ph - 1.0)) \
+                    + 0.002 * rng.standard_normal(k.shape[0])
+            else:
+                dr = 0.2 * rng.standard_normal(k.shape[0])
+                full = np.convolve(np.concatenate([tail, dr]), kern, "full")
+                y = 20.0 + full[39: 39 + k.shape[0]]
+                tail = np.concatenate([tail, dr])[-39:]
+                r = 20.0 + dr
+            rec.loop_block(k0, r=r * 0.148, y=y * 0.148, e=(r - y) * 0.148, r_um=r, y_um=y)
+            if timing:
+                lat = rng.integers(0, 20_000, k.shape[0])
+                rec.timing_block(k0, t_start_ns=k * TS_NS + lat, compute_ns=np.full(
+                    k.shape[0], 3000), lateness_ns=lat)
         rec.metadata("hil.result", {"stop_reason": "completed", "steps": str(n)})
     return n
 
@@ -74,38 +94,92 @@ def mcap_library_read(path: Path) -> np.ndarray:
     return loopschema.unpack_loop(data)
 
 
+_CHILD = """
+import sys
+from hil.cli import main
+rc = main(['metrics', '--json', sys.argv[1]])
+hwm = next(line for line in open('/proc/self/status') if line.startswith('VmHWM'))
+print(int(hwm.split()[1]), file=sys.stderr)
+sys.exit(rc)
+"""
+
+
+def peak_rss(path: Path) -> tuple[float, float, int]:
+    """(peak resident memory in MB, wall s, exit code) of ``hil metrics --json path`` in a
+    subprocess: its VmHWM at the end (the high-water mark of its own address space;
+    ``ru_maxrss`` would carry the parent's size over the fork)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", _CHILD, str(path)], stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True, check=False)
+    wall = time.perf_counter() - t0
+    kb = int(proc.stderr.strip().splitlines()[-1])
+    return kb / 1024.0, wall, proc.returncode
+
+
+def metric_times(run: Any) -> None:
+    """Each metric's time on a read run."""
+    rows = [
+        ("tracking e_m, e_rms, k* (1 Hz, 60 periods)", lambda: metrics.tracking(run)),
+        ("hysteresis h/H (x = r)", lambda: metrics.hysteresis(run)),
+        ("hysteresis h/H (lag removed)", lambda: metrics.hysteresis(run, True)),
+        ("timing statistics", lambda: metrics.timing_stats(run)),
+    ]
+    for name, fn in rows:
+        t, _ = best_of(fn)
+        print(f"  {name:44s} {t:6.3f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--long-seconds", type=float, default=600.0,
+                    help="length of the long log for the memory figure (0: skip)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tri, noise = Path(d) / "tri.mcap", Path(d) / "noise.mcap"
         t0 = time.perf_counter()
         n = write_log(tri, args.seconds, "triangle")
         write_log(noise, args.seconds, "noise")
-        print(f"wrote 2 logs of {n} steps ({args.seconds:g} s at 20 kHz, /loop + /timing) "
-              f"in {time.perf_counter() - t0:.1f} s; {tri.stat().st_size / 1e6:.0f} MB each")
+        print(f"wrote 2 logs of {n} steps ({args.seconds:g} s at 20 kHz, /loop + /timing, "
+              f"chunk CRCs on) in {time.perf_counter() - t0:.1f} s; "
+              f"{tri.stat().st_size / 1e6:.0f} MB each")
         t_read, run = best_of(lambda: read_run(tri))
         t_lib, ref = best_of(lambda: mcap_library_read(tri), reps=1)
         assert np.array_equal(run.col("y_um"), ref["y_um"])
         print(f"read /loop + /timing:   ours {t_read:6.3f} s   mcap reader (/loop only) "
               f"{t_lib:6.3f} s   ratio {t_lib / t_read:5.1f}x")
-        rows = [
-            ("tracking e_m, e_rms, k* (1 Hz, 60 periods)", lambda: metrics.tracking(run)),
-            ("hysteresis h/H (x = r)", lambda: metrics.hysteresis(run)),
-            ("hysteresis h/H (lag removed)", lambda: metrics.hysteresis(run, True)),
-            ("timing statistics", lambda: metrics.timing_stats(run)),
-        ]
-        for name, fn in rows:
-            t, _ = best_of(fn)
-            print(f"  {name:44s} {t:6.3f} s")
-        t_all, m = best_of(lambda: metrics.run_metrics(read_run(tri)))
+        del ref
+        metric_times(run)
+        del run
+        cols = {"columns": metrics.LOOP_COLUMNS, "timing_columns": metrics.TIMING_COLUMNS}
+        t_all, m = best_of(lambda: metrics.run_metrics(read_run(tri, **cols)))
         print(f"triangle log: read + every metric        {t_all:6.3f} s  (target <= 2 s: "
               f"{'met' if t_all <= 2.0 else 'NOT met'}); k* = {m['tracking']['k_star']}")
-        t_all2, m2 = best_of(lambda: metrics.run_metrics(read_run(noise)))
+        t_all2, m2 = best_of(lambda: metrics.run_metrics(read_run(noise, **cols)))
         print(f"noise log:    read + H1 + bandwidth      {t_all2:6.3f} s  (target <= 2 s: "
               f"{'met' if t_all2 <= 2.0 else 'NOT met'}); bandwidth "
               f"{m2['frequency_response']['bandwidth_hz']:.0f} Hz")
+        noise.unlink()
+        print("peak memory of `hil metrics --json` (a subprocess, its VmHWM):")
+        tiny = Path(d) / "tiny.mcap"
+        write_log(tiny, 0.05, "triangle", timing=False)
+        base, _, _ = peak_rss(tiny)
+        print(f"  {'0.05 s (the interpreter and imports)':40s} {base:7.0f} MB")
+        mb, wall, rc = peak_rss(tri)
+        print(f"  {f'{args.seconds:g} s, /loop + /timing':40s} {mb:7.0f} MB   log "
+              f"{tri.stat().st_size / 1e6:6.0f} MB   {wall:5.1f} s   exit {rc}")
+        tri.unlink()
+        if args.long_seconds > 0:
+            long = Path(d) / "long.mcap"
+            t0 = time.perf_counter()
+            nl = write_log(long, args.long_seconds, "triangle", timing=False)
+            size = long.stat().st_size / 1e6
+            print(f"  (wrote {args.long_seconds:g} s, {nl} steps, /loop only, {size:.0f} MB, "
+                  f"in {time.perf_counter() - t0:.0f} s)")
+            mb, wall, rc = peak_rss(long)
+            print(f"  {f'{args.long_seconds:g} s, /loop only':40s} {mb:7.0f} MB   log "
+                  f"{size:6.0f} MB   {wall:5.1f} s   exit {rc}   (target <= 1500 MB: "
+                  f"{'met' if mb <= 1500 else 'NOT met'}); {mb / size:.2f} MB per MB of log")
 
 
 if __name__ == "__main__":

@@ -40,6 +40,9 @@ class BenchError(ConfigError):
 class LogError(HilError, ValueError):
     """An MCAP log is missing, unreadable, or lacks what a metric needs."""
 
+    #: why a log cannot be reviewed: unreadable, empty, truncated, corrupt or refused
+    reason: str = "unreadable"
+
 
 class ComputeError(HilError, RuntimeError):
     """The compute engine (a Dask scheduler, a worker, a results file) failed a job."""

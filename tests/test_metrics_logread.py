@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -92,8 +93,9 @@ def test_damaged_chunk_stops_reading_there(tmp_path: Path) -> None:
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     run = read_run(bad)
-    assert run.truncated and 0 < run.steps <= k
-    assert any("CRC" in n for n in run.notes)
+    assert not run.truncated and run.corrupt is not None and 0 < run.steps <= k
+    assert re.search(r"chunk \d+ at byte \d+: CRC 0x[0-9a-f]{8} stored", run.corrupt)
+    assert run.stop_reason == "corrupt" and any("CRC" in n for n in run.notes)
     np.testing.assert_array_equal(run.col("k"), np.arange(run.steps))
 
 

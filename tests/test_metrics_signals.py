@@ -175,8 +175,7 @@ def test_fractional_period_uses_the_logged_reference(tmp_path: Path) -> None:
     # no samples before the window: a clear error
     run2 = read_run(write_run(tmp_path / "f150b.mcap", r, y, params={
         "kind": "triangle", "freq_hz": f, "t_start_s": 0.0}))
-    with pytest.raises(LogError, match="needs 133 samples before the window"):
-        run_metrics(run2)
+    assert "needs 133 samples before the window" in run_metrics(run2)["unavailable"]["tracking"]
 
 
 def test_periodic_and_direct_searches_agree() -> None:

@@ -150,10 +150,10 @@ def test_a_run_without_its_window_is_listed_not_fatal(logs: dict[str, Path],
     assert main(["report", str(logs["b"]), "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     bad = [m for m in s["runs"] if m["run_id"] == "early-stop"]
-    assert len(bad) == 1 and "no whole period" in bad[0]["error"]
+    assert len(bad) == 1 and "a whole period at 100.0 Hz needs 0.01 s" in bad[0]["error"]
     rows = {r["freq_hz"]: r for r in s["table_i"]}
     assert rows[100.0]["pi+dpf"]["runs"] == 1  # the good run only
-    assert "no whole period" in (out / "report.md").read_text()
+    assert "a whole period at 100.0 Hz needs 0.01 s" in (out / "report.md").read_text()
 
 
 def test_timing_table_of_real_time_runs(tmp_path: Path) -> None:

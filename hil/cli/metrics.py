@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from hil.cli.output import print_json
+from hil.errors import LogError
 from hil.log.reader import read_run
-from hil.review.metrics import run_metrics
+from hil.review.flags import NOISE_FACTOR
+from hil.review.metrics import LOOP_COLUMNS, TIMING_COLUMNS, run_metrics
+from hil.review.report import skip_reason
 
 
 def _fmt(v: Any, unit: str = "", scale: float = 1.0, digits: int = 4) -> str:
@@ -21,6 +25,11 @@ def summary_lines(m: dict[str, Any]) -> list[str]:
     lines = [f"{m['run_id']}: {m['experiment']} ({m['kind']}), {m['controller']}, "
              f"{m['steps']} steps, stop: {m['stop_reason']}"
              + (" [truncated file]" if m["truncated"] else "")]
+    if m.get("flags"):
+        lines.append(f"  NOT VALID -- {flag_text(m)}: the figures below are not those of a "
+                     "whole, trustworthy run")
+    for w in m.get("warnings", []):
+        lines.append(f"  warning: {w}")
     if "tracking" in m:
         t = m["tracking"]
         lines.append(f"  tracking @ {m['params'].get('freq_hz')} Hz: e_m {t['e_m_pct']:.4f} %, "
@@ -45,18 +54,58 @@ def summary_lines(m: dict[str, Any]) -> list[str]:
         lines.append(f"  timing: overruns {t.get('overruns')} "
                      f"({_fmt(t.get('overrun_share_pct'), ' %')}), lateness p99 "
                      f"{_fmt(lat.get('p99'), ' us')}, p99.9 {_fmt(lat.get('p99_9'), ' us')}")
+    for fig, why in m.get("unavailable", {}).items():
+        lines.append(f"  {fig}: not computed: {why.removeprefix(fig + ': ')}")
     return lines
 
 
+def flag_text(m: dict[str, Any]) -> str:
+    """The flags of one run's metrics with their key details, on one line."""
+    out = []
+    det = m.get("flag_details", {})
+    for f in m.get("flags", []):
+        d = det.get(f, {})
+        if f == "saturated":
+            out.append(f"saturated ({d.get('steps')} of {d.get('window_steps')} steps at a "
+                       "DAC limit)")
+        elif f == "samples_missing":
+            out.append(f"samples_missing ({d.get('steps')} steps)")
+        elif f == "interrupted":
+            out.append(f"interrupted (stop: {d.get('stop_reason')})")
+        elif f == "window_short":
+            out.append(f"window_short ({_fmt(d.get('window_s'), ' s')} of "
+                       f"{_fmt(d.get('planned_s'), ' s')})")
+        elif f in ("corrupt_chunk", "corrupt_data"):
+            out.append(f"{f} ({d.get('where')})")
+        elif f == "noise_floor":
+            figs = [*d.get("tracking", []), *d.get("hysteresis", [])]
+            out.append(f"noise_floor ({', '.join(figs)} within {NOISE_FACTOR:g}x of sensor "
+                       f"noise {_fmt(d.get('sensor_rms_um', 0) * 1e3, ' nm')} rms)")
+        else:
+            out.append(f)
+    return ", ".join(out)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Compute and print the metrics of every file."""
-    results = [run_metrics(read_run(f)) for f in args.files]
+    """Compute and print the metrics of every file; exit 2 if one could not be read."""
+    results, skipped = [], []
+    for f in args.files:
+        try:
+            results.append(run_metrics(read_run(f, columns=LOOP_COLUMNS,
+                                                timing_columns=TIMING_COLUMNS)))
+        except LogError as exc:
+            skipped.append({"file": str(f), "reason": skip_reason(exc), "error": str(exc)})
+    if not results:
+        raise LogError(skipped[0]["error"] + (f" (and {len(skipped) - 1} more file(s) not "
+                                              "read)" if len(skipped) > 1 else ""))
     if args.json:
-        print_json({"runs": results}, indent=2)
+        print_json({"runs": results, "skipped": skipped}, indent=2)
     else:
         for m in results:
             print("\n".join(summary_lines(m)))
-    return 0
+    for sk in skipped:
+        print(f"hil metrics: {sk['error']}", file=sys.stderr)
+    return 2 if skipped else 0
 
 
 def register(sub: Any) -> None:

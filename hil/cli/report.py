@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import sys
 from typing import Any
 
 from hil.cli.output import print_json
@@ -13,18 +15,24 @@ from hil.review.report import report_paths
 def _report(args: argparse.Namespace) -> int:
     files = report_paths(args.files, args.out)
     print(f"wrote {files.html}, {files.markdown}, {files.summary} and "
-          f"{len(files.figures)} figure(s)")
+          f"{len(files.figures)} figure(s)"
+          + (f"; {files.flagged} flagged run(s) shown apart" if files.flagged else ""))
+    for sk in files.skipped:
+        print(f"hil report: skipped {sk.file} ({sk.reason}): {sk.error}", file=sys.stderr)
     return 0
 
 
 def _compare(args: argparse.Namespace) -> int:
-    rows = compare_paths(args.a, args.b, args.a_controller, args.b_controller)
+    res = compare_paths(args.a, args.b, args.a_controller, args.b_controller)
     if args.json:
         keyed = [{**r, "figures": {FIGURE_KEYS.get(lab, lab): v
-                                   for lab, v in r["figures"].items()}} for r in rows]
-        print_json({"a": args.a, "b": args.b, "rows": keyed}, indent=2)
+                                   for lab, v in r["figures"].items()}} for r in res.rows]
+        print_json({"a": args.a, "b": args.b, "rows": keyed, "flagged": res.flagged,
+                    "skipped": [dataclasses.asdict(sk) for sk in res.skipped]}, indent=2)
     else:
-        print(render(rows, args.a, args.b))
+        print(render(res.rows, args.a, args.b, res.flagged, res.skipped))
+    for sk in res.skipped:
+        print(f"hil compare: skipped {sk.file} ({sk.reason}): {sk.error}", file=sys.stderr)
     return 0
 
 

@@ -117,6 +117,13 @@ def _params(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+def run_flags(path: Path) -> dict[str, Any]:
+    """``valid`` and ``flags`` of the run's figures, from its log (issue 11)."""
+    from hil.review.metrics import run_flags as flags_of
+
+    return flags_of(path)
+
+
 def main(args: argparse.Namespace) -> int:
     """Run and print the summary; returns the run's exit code."""
     bench = load_bench(args.bench)
@@ -136,7 +143,7 @@ def main(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace, res: Any) -> None:
     if args.json:
-        print_json(res.as_json())
+        print_json({**res.as_json(), **run_flags(res.path)})
     else:
         print(f"hil run: {res.run_id}: {res.stop_reason} -- {res.message}")
         print(f"  log        {res.path}")

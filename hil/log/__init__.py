@@ -19,17 +19,18 @@ from hil._api import lazy_exports
 
 if TYPE_CHECKING:
     from hil.log.files import expand
-    from hil.log.reader import Event, Run, read_run
+    from hil.log.reader import Event, KIssue, Run, read_run
     from hil.log.recorder import Recorder, read_messages
     from hil.log.schema import LoopFlags
 
 _EXPORTS = {
     "expand": "files",
-    "Event": "reader", "Run": "reader", "read_run": "reader",
+    "Event": "reader", "KIssue": "reader", "Run": "reader", "read_run": "reader",
     "Recorder": "recorder", "read_messages": "recorder",
     "LoopFlags": "schema",
 }
 
-__all__ = ["Event", "LoopFlags", "Recorder", "Run", "expand", "read_messages", "read_run"]
+__all__ = ["Event", "KIssue", "LoopFlags", "Recorder", "Run", "expand", "read_messages",
+           "read_run"]
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -35,6 +35,7 @@ import os
 import queue
 import struct
 import threading
+import zlib
 from collections import defaultdict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -67,6 +68,7 @@ from hil import __version__
 from hil.errors import LogError
 from hil.log.canframes import CAN_SCHEMA_NAME, CAN_SCHEMA_TEXT, CAN_STRUCT, CAN_TOPIC
 from hil.log.schema import (
+    LOOP_FIELDS,
     LOOP_SCHEMA_NAME,
     LOOP_SCHEMA_TEXT,
     LOOP_STRUCT,
@@ -74,6 +76,7 @@ from hil.log.schema import (
     STAGE_SCHEMA_NAME,
     STAGE_SCHEMA_TEXT,
     STAGE_TOPIC,
+    TIMING_FIELDS,
     TIMING_SCHEMA_NAME,
     TIMING_SCHEMA_TEXT,
     TIMING_STRUCT,
@@ -118,6 +121,13 @@ _CAN_LEN = _CAN_REC.size - 9
 _STAGE_REC = np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"),
                        ("log", "<u8"), ("pub", "<u8"), ("cdr", "V4"), ("i", "<u8"),
                        ("t_ns", "<i8"), ("y", "<f8"), ("y_um", "<f8")])
+#: a whole /loop (/timing) Message record as a numpy dtype, for blocks of steps
+_REC_FIELDS = [("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("lt", "<u8"),
+               ("pt", "<u8"), ("hdr", "V4")]
+LOOP_REC_DTYPE = np.dtype(_REC_FIELDS + [(n, d) for n, _, d, _ in LOOP_FIELDS])
+TIMING_REC_DTYPE = np.dtype(_REC_FIELDS + [(n, d) for n, _, d, _ in TIMING_FIELDS])
+assert LOOP_REC_DTYPE.itemsize == _LOOP_REC.size
+assert TIMING_REC_DTYPE.itemsize == _TIMING_REC.size
 
 
 @dataclass
@@ -192,6 +202,7 @@ class Recorder:
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._pos = 0
+        self._crc = 0                  #: CRC32 of the data section so far
         self._closed = False
 
     # ------------------------------------------------------------ lifecycle
@@ -321,6 +332,44 @@ class Recorder:
         self._submit(("chunk", STAGE_CH, [data[j: j + size] for j in range(0, len(data), size)],
                       size))
 
+    def loop_block(self, k0: int, **cols: np.ndarray) -> None:
+        """``/loop`` messages for steps k0, k0+1, ... at once (synthetic logs, tests).
+
+        ``cols`` are the ``/loop`` fields but ``k`` and ``t_ns`` (from k and Ts), each
+        an array of one length; missing fields are 0.
+        """
+        self._flush_loop()
+        self._block(LOOP_CH, LOOP_REC_DTYPE, k0, cols, _LOOP_LEN, True)
+
+    def timing_block(self, k0: int, **cols: np.ndarray) -> None:
+        """``/timing`` messages for steps k0, k0+1, ... at once (see :meth:`loop_block`)."""
+        self._flush_timing()
+        self._block(TIMING_CH, TIMING_REC_DTYPE, k0, cols, _TIMING_LEN, False)
+
+    def _block(self, channel: int, dtype: np.dtype, k0: int, cols: dict[str, np.ndarray],
+               length: int, loop: bool) -> None:
+        names = set(dtype.names or ()) - set(f for f, _ in _REC_FIELDS) - {"k", "t_ns"}
+        unknown = set(cols) - names
+        if unknown:
+            raise LogError(f"{self.path}: no field(s) {sorted(unknown)} on channel {channel}")
+        n = len(next(iter(cols.values()))) if cols else 0
+        k = np.arange(k0, k0 + n, dtype=np.uint64)
+        rows = np.zeros(n, dtype=dtype)
+        rows["op"], rows["len"], rows["ch"] = Opcode.MESSAGE, length, channel
+        rows["seq"] = k & 0xFFFFFFFF
+        rows["lt"] = self.start_unix_ns + k * self.ts_ns
+        rows["pt"] = rows["lt"]
+        rows["hdr"] = np.frombuffer(_CDR, dtype="V4")[0]
+        rows["k"] = k
+        if loop:
+            rows["t_ns"] = k.astype(np.int64) * self.ts_ns
+        for name, v in cols.items():
+            rows[name] = v
+        for i in range(0, n, self.chunk_steps):
+            part = rows[i: i + self.chunk_steps]
+            self._submit(("chunk", channel, [part.tobytes()], dtype.itemsize))
+            self.messages += part.shape[0] - 1
+
     # ------------------------------------------------------------ rare records
     def event(self, level: int, message: str, k: int | None = None,
               name: str = "hil.loop.executive") -> None:
@@ -422,6 +471,7 @@ class Recorder:
             n = self._f.write(view)
             view = view[n:] if n else view
         self._pos += len(data)
+        self._crc = zlib.crc32(data, self._crc)
 
     def _handle(self, item: tuple[Any, ...]) -> None:
         kind = item[0]
@@ -451,7 +501,7 @@ class Recorder:
     def _write_chunk(self, channel: int, recs: list[bytes], rec_size: int) -> None:
         # Few, short steps holding the GIL: the loop thread shares it with this one.
         data = b"".join(recs)
-        n = len(recs)
+        n = len(data) // rec_size if rec_size else len(recs)
         if rec_size:      # fixed-size records: times are a strided view, offsets a range
             times = np.ndarray((n,), dtype="<u8", buffer=data, offset=15, strides=(rec_size,))
             offsets = np.arange(0, n * rec_size, rec_size, dtype="<u8")
@@ -466,9 +516,9 @@ class Recorder:
         t0, t1 = int(times.min()), int(times.max())
         comp = _lz4.compress(data) if _lz4 is not None else data
         cname = b"lz4" if _lz4 is not None else b""
-        # Chunk record; uncompressed_crc 0 = "not computed" (MCAP spec): one pass less
+        # Chunk record with the CRC32 of its uncompressed records (checked by the reader)
         head = _CHUNK_HEAD.pack(Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + len(cname) + 8 + len(comp),
-                                t0, t1, len(data), 0, len(cname))
+                                t0, t1, len(data), zlib.crc32(data), len(cname))
         chunk_len = len(head) + len(cname) + 8 + len(comp)
         pairs = np.empty((n, 2), dtype="<u8")
         pairs[:, 0] = times
@@ -494,7 +544,7 @@ class Recorder:
 
     def _finish(self) -> None:
         b = RecordBuilder()
-        DataEnd(data_section_crc=0).write(b)
+        DataEnd(data_section_crc=self._crc).write(b)
         self._write(b.end())
         summary_start = self._pos
         sb = RecordBuilder()
@@ -525,9 +575,12 @@ class Recorder:
         for o in offsets:
             o.write(sb)
         summary = sb.end()
+        # summary CRC (MCAP spec): the summary section and the footer up to this field
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start,
+                                     offset_start), zlib.crc32(summary))
         fb = RecordBuilder()
         Footer(summary_start=summary_start, summary_offset_start=offset_start,
-               summary_crc=0).write(fb)
+               summary_crc=crc).write(fb)
         self._write(summary + fb.end() + MAGIC)
         assert self._f is not None
         os.fsync(self._f.fileno())

@@ -16,24 +16,34 @@ from typing import TYPE_CHECKING
 from hil._api import lazy_exports
 
 if TYPE_CHECKING:
-    from hil.review.compare import compare_paths, render
-    from hil.review.metrics import run_info, run_metrics
-    from hil.review.report import ReportFiles, Reviewed, report_paths, review, write_report
+    from hil.review.compare import Comparison, compare_paths, render
+    from hil.review.metrics import run_flags, run_info, run_metrics
+    from hil.review.report import (
+        ReportFiles,
+        Reviewed,
+        Skipped,
+        report_paths,
+        review,
+        write_report,
+    )
 
 _EXPORTS = {
-    "compare_paths": "compare", "render": "compare",
-    "run_info": "metrics", "run_metrics": "metrics",
-    "ReportFiles": "report", "Reviewed": "report", "report_paths": "report",
+    "Comparison": "compare", "compare_paths": "compare", "render": "compare",
+    "run_flags": "metrics", "run_info": "metrics", "run_metrics": "metrics",
+    "ReportFiles": "report", "Reviewed": "report", "Skipped": "report", "report_paths": "report",
     "review": "report", "write_report": "report",
 }
 
 __all__ = [
+    "Comparison",
     "ReportFiles",
     "Reviewed",
+    "Skipped",
     "compare_paths",
     "render",
     "report_paths",
     "review",
+    "run_flags",
     "run_info",
     "run_metrics",
     "write_report",

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ import numpy as np
 from hil.errors import LogError
 from hil.log.files import expand
 from hil.review.figures import is_loaded
-from hil.review.report import Reviewed, review
+from hil.review.report import Reviewed, Skipped, no_readable_run, review
 
 #: (section of run_metrics, key, label, lower is better)
 _FIGURES: tuple[tuple[str, str, str, bool], ...] = (
@@ -84,24 +85,59 @@ def compare(a: Sequence[Reviewed], b: Sequence[Reviewed]) -> list[dict[str, Any]
     return rows
 
 
+@dataclass(frozen=True)
+class Comparison:
+    """What :func:`compare_paths` found: the matched rows (valid runs only), the flagged
+    runs of either set (shown apart, never averaged) and the files skipped."""
+
+    rows: list[dict[str, Any]]
+    flagged: list[dict[str, Any]]
+    skipped: list[Skipped]
+
+
+def _flagged(side: str, group: Sequence[Reviewed]) -> list[dict[str, Any]]:
+    out = []
+    for rv in group:
+        if rv.valid:
+            continue
+        figs = {lab: rv.m[sec].get(key) for sec, key, lab, _ in _FIGURES
+                if isinstance(rv.m.get(sec), dict)}
+        out.append({"set": side, "run_id": rv.run.run_id, "file": str(rv.run.path),
+                    "experiment": rv.run.experiment, "controller": rv.run.controller,
+                    "flags": rv.m.get("flags", []), "error": rv.m.get("error", ""),
+                    "figures": figs})
+    return out
+
+
 def compare_paths(spec_a: str | Path, spec_b: str | Path, controller_a: str | None = None,
-                  controller_b: str | None = None) -> list[dict[str, Any]]:
-    """Read both sets (optionally only the runs of one controller each) and compare them
-    (LogError when nothing matches)."""
-    a, b = review(expand(spec_a)), review(expand(spec_b))
+                  controller_b: str | None = None) -> Comparison:
+    """Read both sets (optionally only the runs of one controller each) and compare their
+    valid runs; unreadable files are skipped with their reason, flagged runs listed apart
+    (LogError when no run at all could be read, or nothing matches and nothing is flagged)."""
+    skip_a: list[Skipped] = []
+    skip_b: list[Skipped] = []
+    a, b = review(expand(spec_a), skip_a), review(expand(spec_b), skip_b)
+    for side, spec, sk in ((a, spec_a, skip_a), (b, spec_b, skip_b)):
+        if not side:
+            raise LogError(f"compare: {spec}: {no_readable_run(sk)}" if sk else
+                           f"compare: {spec}: no run")
+    skipped = skip_a + skip_b
     if controller_a:
         a = [rv for rv in a if rv.run.controller == controller_a]
     if controller_b:
         b = [rv for rv in b if rv.run.controller == controller_b]
-    rows = compare(a, b)
-    if not rows:
+    rows = compare([rv for rv in a if rv.valid], [rv for rv in b if rv.valid])
+    flagged = _flagged("a", a) + _flagged("b", b)
+    if not rows and not flagged:
         raise LogError(f"compare: no experiment of {spec_a} matches one of {spec_b} "
                        "(same experiment, kind and frequency)")
-    return rows
+    return Comparison(rows, flagged, skipped)
 
 
-def render(rows: Sequence[dict[str, Any]], name_a: str = "A", name_b: str = "B") -> str:
-    """A Markdown table; 'change' is the reduction for errors, the gain for bandwidth."""
+def render(rows: Sequence[dict[str, Any]], name_a: str = "A", name_b: str = "B",
+           flagged: Sequence[dict[str, Any]] = (), skipped: Sequence[Skipped] = ()) -> str:
+    """A Markdown table; 'change' is the reduction for errors, the gain for bandwidth.
+    Flagged runs and skipped files follow, each in their own table."""
 
     def f(v: float | None) -> str:
         return "-" if v is None else f"{v:.4g}"
@@ -114,4 +150,16 @@ def render(rows: Sequence[dict[str, Any]], name_a: str = "A", name_b: str = "B")
         for lab, v in r["figures"].items():
             lines.append(f"| {exp} | {f(r['freq_hz'] or None)} | {ctl} | {lab} | {f(v['a'])} | "
                          f"{f(v['b'])} | {f(v['change_pct'])} |")
+    if flagged:
+        lines += ["", "Flagged runs (not averaged, not compared):", "",
+                  "| set | run | experiment | controller | flags | figures |",
+                  "|---|---|---|---|---|---|"]
+        for fl in flagged:
+            figs = ", ".join(f"{k} {f(v)}" for k, v in fl["figures"].items()) or fl["error"]
+            lines.append(f"| {fl['set']} | {fl['run_id']} | {fl['experiment']} | "
+                         f"{fl['controller']} | {', '.join(fl['flags']) or 'metrics error'} | "
+                         f"{figs} |")
+    if skipped:
+        lines += ["", "Skipped:", ""] + [f"- {sk.file}: {sk.reason}: {sk.error}"
+                                         for sk in skipped]
     return "\n".join(lines)

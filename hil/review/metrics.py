@@ -20,14 +20,23 @@ returns plain JSON-able data.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hil.errors import LogError
-from hil.log.reader import Run
+from hil.log.reader import Run, read_run
 from hil.log.schema import LoopFlags
+from hil.review.flags import (
+    NOISE_FACTOR,
+    assess,
+    hysteresis_floor,
+    sensor_noise_um,
+    tracking_floor,
+)
 from hil.review.signals import (
     FreqResponse,
     Hysteresis,
@@ -50,6 +59,28 @@ def _number(run: Run, key: str, default: float | None = None) -> float:
         raise LogError(f"{run.path}: hil.run.params has no {key!r}")
     return check_number(v, lambda: LogError(
         f"{run.path}: hil.run.params.{key}: expected a finite number, got {v!r}"))
+
+
+#: the /loop and /timing fields the metrics read (``read_run(columns=...)``)
+LOOP_COLUMNS = ("k", "t_ns", "r_um", "y_um", "y", "flags")
+TIMING_COLUMNS = ("lateness_ns", "compute_ns", "overruns")
+
+
+def need_consecutive(run: Run, a: int, b: int, what: str) -> None:
+    """LogError unless /loop's k steps by one over rows [a, b) (``what`` needs them)."""
+    bad = run.k_bad_rows
+    if bad.shape[0] == 0:
+        return
+    inside = bad[(bad > a) & (bad < b)]
+    if inside.shape[0] == 0:
+        return
+    i = int(inside[0])
+    k = run.col("k")
+    kind = ("steps missing" if int(k[i]) > int(k[i - 1]) + 1 else
+            "a repeated step" if int(k[i]) == int(k[i - 1]) else "k going back")
+    raise LogError(f"{what}: /loop k goes from {int(k[i - 1])} to {int(k[i])} ({kind}) "
+                   f"inside the samples it needs ({inside.shape[0]} such place(s)); the figure "
+                   "needs consecutive steps")
 
 
 def window(run: Run) -> tuple[int, int]:
@@ -79,6 +110,10 @@ class Tracked:
     tracking: Tracking
 
 
+#: bins of the H1 estimate below the -3 dB crossing that a bandwidth figure needs
+MIN_BINS_BELOW_BW = 20
+
+
 def _period(run: Run) -> float:
     """T / Ts (may be fractional: 150 Hz at 20 kHz is 133.3 samples)."""
     f = run.params.get("freq_hz")
@@ -98,9 +133,16 @@ def tracked(run: Run) -> Tracked:
     i0, i1 = window(run)
     pf = _period(run)
     r_all, y_all = run.col("r_um"), run.col("y_um")
+    if (i1 - i0 + 1) < pf:
+        raise LogError(f"tracking: the window holds {(i1 - i0) * run.ts_s:.4g} s; a whole "
+                       f"period at {run.params.get('freq_hz')} Hz needs {pf * run.ts_s:.4g} s")
+    if pf < 2:
+        raise LogError(f"tracking: a period of {pf:.3g} samples; eqs. (26)-(28) need at least "
+                       "2 samples per period")
     if abs(pf - round(pf)) < 1e-6:
         p = round(pf)
         n = ((i1 - i0) // p) * p
+        need_consecutive(run, i0, i0 + n, "tracking")
         r, y = r_all[i0: i0 + n], y_all[i0: i0 + n]
         tr = best_shift(r, y, p)
         rs = np.roll(r, tr.k_star)
@@ -114,6 +156,7 @@ def tracked(run: Run) -> Tracked:
             raise LogError(f"{run.path}: T/Ts = {pf:.3f} is not an integer, so the shifted "
                            f"reference needs {kmax} samples before the window; there are "
                            f"{i0} (run with settle_cycles >= 1)")
+        need_consecutive(run, i0 - kmax, i0 + n, "tracking")
         r, y = r_all[i0: i0 + n], y_all[i0: i0 + n]
         tr = best_shift_direct(r_all[i0 - kmax: i0 + n], y, kmax)
         tr = Tracking(**{**asdict(tr), "periods": periods})
@@ -219,8 +262,21 @@ def frequency_response(run: Run, nperseg: int | None = None) -> FreqResponse:
     lo, hi = (check_number(b, lambda: LogError(
         f"{run.path}: hil.run.params.band_hz: expected [lo, hi] in Hz, got {band!r}"))
         for b in band)
+    need_consecutive(run, i0, i1, "bandwidth")
     r, y = run.col("r_um")[i0:i1], run.col("y_um")[i0:i1]
-    return h1_estimate(r, y, fs, (lo, hi), nperseg=nperseg)
+    try:
+        fr = h1_estimate(r, y, fs, (lo, hi), nperseg=nperseg)
+    except LogError as exc:
+        raise LogError(f"bandwidth: the run holds {(i1 - i0) * run.ts_s:.4g} s of noise; "
+                       f"{str(exc).removeprefix('frequency response: ')}") from None
+    res = float(fr.f_hz[1] - fr.f_hz[0])
+    if fr.bandwidth_hz is not None and res > fr.bandwidth_hz / MIN_BINS_BELOW_BW:
+        need = MIN_BINS_BELOW_BW * 8 / fr.bandwidth_hz    # default segments: n/8
+        raise LogError(f"bandwidth: the run holds {(i1 - i0) * run.ts_s:.4g} s of noise "
+                       f"(H1 resolution {res:.3g} Hz); a -3 dB figure near "
+                       f"{fr.bandwidth_hz:.0f} Hz needs {MIN_BINS_BELOW_BW} bins below it, "
+                       f"at least {need:.3g} s")
+    return fr
 
 
 # --------------------------------------------------------------------------- step
@@ -232,6 +288,7 @@ def step(run: Run) -> Step:
               else _number(run, "t_start_s", 0.0))
     s = run.params.get("step_um")
     _, i1 = window(run)
+    need_consecutive(run, 0, i1, "step")
     return step_response(run.t_s[:i1], run.col("y_um")[:i1], t_step,
                          float(s) if isinstance(s, int | float) else None)
 
@@ -274,24 +331,82 @@ def run_info(run: Run) -> dict[str, Any]:
     }
 
 
+def _planned_s(run: Run) -> float | None:
+    d = run.params.get("duration_s")
+    return float(d) if isinstance(d, int | float) and not isinstance(d, bool) else None
+
+
 def run_metrics(run: Run) -> dict[str, Any]:
-    """Every metric that applies to ``run``, as JSON-able data (LogError when the log
-    lacks what a metric needs, e.g. a run stopped before its measured window)."""
+    """Every metric that applies to ``run``, as JSON-able data, with ``valid``, ``flags``
+    (:mod:`hil.review.flags`) and, for each figure the log cannot give, one line under
+    ``unavailable`` saying what it needs (LogError only when the run itself cannot be
+    described: no kind, no sample period)."""
     out = run_info(run)
     kind = run.kind
+    i0, i1 = window(run)
+    a = assess(run, i0, i1, _planned_s(run))
+    unavailable: dict[str, str] = {}
+
+    def attempt(name: str, fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except LogError as exc:
+            unavailable[name] = str(exc).removeprefix(f"{run.path}: ")
+            return None
+
+    sigma: tuple[float, str] | None = None
     if kind in ("triangle", "sine"):
-        tw = tracked(run)
-        out["tracking"] = asdict(tw.tracking)
-        out["hysteresis"] = {**hysteresis(run, tw=tw).summary(), "width_lag_removed_pct":
-                             hysteresis(run, True, tw).width_pct, **table_ii_widths(run, tw)}
-        stage = stage_figures(run, tw)
-        if stage is not None:
-            out["stage"] = stage
+        tw = attempt("tracking", lambda: tracked(run))
+        if tw is None:
+            unavailable["hysteresis"] = ("hysteresis: needs the whole periods that tracking "
+                                         "needs (" + unavailable["tracking"] + ")")
+        else:
+            sigma = sensor_noise_um(run, i0, i1)
+            t = tw.tracking
+            n = int(tw.y.shape[0])
+            out["tracking"] = asdict(t)
+            floor = tracking_floor(sigma[0], n, t.pp)
+            out["tracking"]["noise_floor"] = floor
+            low = [k for k in ("e_m_pct", "e_rms_pct") if getattr(t, k) < NOISE_FACTOR * floor[k]]
+            if low:
+                a.add("noise_floor", tracking=low, sensor_rms_um=sigma[0], source=sigma[1])
+            hy = attempt("hysteresis", lambda: hysteresis(run, tw=tw))
+            hl = attempt("hysteresis_lag_removed", lambda: hysteresis(run, True, tw))
+            if hy is not None:
+                out["hysteresis"] = {**hy.summary(), "width_lag_removed_pct":
+                                     None if hl is None else hl.width_pct,
+                                     **table_ii_widths(run, tw)}
+                h_floor = hysteresis_floor(sigma[0], n, hy.bins)
+                out["hysteresis"]["h_noise_floor_um"] = h_floor
+                if hy.h < NOISE_FACTOR * h_floor:
+                    a.add("noise_floor", hysteresis=["h_um"], sensor_rms_um=sigma[0],
+                          source=sigma[1])
+            stage = stage_figures(run, tw)
+            if stage is not None:
+                out["stage"] = stage
     elif kind == "noise":
-        out["frequency_response"] = frequency_response(run).summary()
+        fr = attempt("bandwidth", lambda: frequency_response(run))
+        if fr is not None:
+            out["frequency_response"] = fr.summary()
     elif kind == "step":
-        out["step"] = asdict(step(run))
+        st = attempt("step", lambda: step(run))
+        if st is not None:
+            out["step"] = asdict(st)
     tm = timing_stats(run)
     if tm is not None:
         out["timing"] = tm
+    out.update(a.as_json())
+    out["unavailable"] = unavailable
+    out["notes"] = list(run.notes)
     return out
+
+
+def run_flags(path: str | Path) -> dict[str, Any]:
+    """``valid``, ``flags``, ``flag_details`` and ``unavailable`` of one log (what
+    ``hil run --json`` adds to its summary); a log that cannot be read is not valid."""
+    try:
+        m = run_metrics(read_run(path, columns=LOOP_COLUMNS, timing_columns=TIMING_COLUMNS))
+    except LogError as exc:
+        return {"valid": False, "flags": [f"log_{exc.reason}"],
+                "flag_details": {f"log_{exc.reason}": {"error": str(exc)}}, "unavailable": {}}
+    return {k: m[k] for k in ("valid", "flags", "flag_details", "unavailable")}

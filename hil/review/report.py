@@ -12,6 +12,7 @@ where the run's design file carries them, the design module's predictions.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import datetime as _dt
 import html
 import json
@@ -27,9 +28,12 @@ from hil.errors import HilError, LogError
 from hil.log.files import expand
 from hil.log.reader import Run, read_run
 from hil.review.figures import CAPTIONS, CONTROLLER_ORDER, all_figures, is_loaded
-from hil.review.metrics import run_info, run_metrics
+from hil.review.metrics import LOOP_COLUMNS, TIMING_COLUMNS, run_info, run_metrics
 
 CONTROLLERS_I = ("pi", "pi+dpf")
+FLAGGED_TITLE = ("Flagged runs: figures that cannot be trusted as they stand (not in the "
+                 "tables above, never averaged with valid runs)")
+SKIPPED_TITLE = "Skipped: files that could not be reviewed"
 
 #: said in every report
 STATIC_NOTES = (
@@ -50,21 +54,64 @@ class Reviewed:
     run: Run
     m: dict[str, Any]
 
+    @property
+    def valid(self) -> bool:
+        """No flag on the run (and its metrics computed): fit for the tables."""
+        return bool(self.m.get("valid", False)) and "error" not in self.m
 
-def review(paths: Iterable[str | Path]) -> list[Reviewed]:
+
+@dataclass(frozen=True)
+class Skipped:
+    """A file that could not be reviewed, and why (empty, truncated, corrupt, refused,
+    unreadable)."""
+
+    file: str
+    reason: str
+    error: str
+
+
+def skip_reason(exc: LogError) -> str:
+    """The reason word of a log that cannot be reviewed."""
+    return exc.reason
+
+
+def no_readable_run(skipped: Sequence[Skipped]) -> str:
+    """The error when every file was skipped: the first one's error, and how many more."""
+    more = f" (and {len(skipped) - 1} more file(s) skipped)" if len(skipped) > 1 else ""
+    return f"no readable run: {skipped[0].error}{more}"
+
+
+def review(paths: Iterable[str | Path], skipped: list[Skipped] | None = None
+           ) -> list[Reviewed]:
     """Read every file and compute its metrics.
 
-    A file that cannot be read raises LogError naming it. A run whose metrics cannot
-    be computed (say, stopped before its measured window) stays in the review with
-    ``m["error"]`` saying why; the tables skip it and the report lists it.
+    A file that cannot be read raises LogError naming it, or, when ``skipped`` is given,
+    is appended to it with its reason. A run whose figures cannot be computed (say,
+    stopped before its measured window) stays in the review with ``m["error"]`` saying
+    why; the tables skip it and the report lists it. Flagged runs (``m["valid"]`` false)
+    are shown apart, never in the tables' averages.
     """
     out = []
     for p in paths:
-        run = read_run(p)
+        try:
+            run = read_run(p, columns=LOOP_COLUMNS, timing_columns=TIMING_COLUMNS)
+        except LogError as exc:
+            if skipped is None:
+                raise
+            skipped.append(Skipped(str(p), skip_reason(exc), str(exc)))
+            continue
         try:
             m = run_metrics(run)
+        except LogError as exc:
+            if skipped is None:
+                raise
+            # read, but not a run the review can describe (no kind, no sample period)
+            skipped.append(Skipped(str(p), "refused", str(exc)))
+            continue
         except HilError as exc:
             m = {**run_info(run), "error": str(exc)}
+        if m.get("unavailable"):
+            m["error"] = "; ".join(m["unavailable"].values())
         out.append(Reviewed(run, m))
     return out
 
@@ -98,8 +145,31 @@ def _case(rv: Reviewed) -> str:
     return rv.run.controller + (" loaded" if is_loaded(rv.run) else "")
 
 
-def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
-    """Our tables beside the paper's (plain JSON-able data)."""
+def _flagged_rows(reviewed: Sequence[Reviewed]) -> list[dict[str, Any]]:
+    out = []
+    for rv in reviewed:
+        if rv.valid:
+            continue
+        m = rv.m
+        t, h = m.get("tracking") or {}, m.get("hysteresis") or {}
+        fr, st = m.get("frequency_response") or {}, m.get("step") or {}
+        out.append({"run_id": rv.run.run_id, "experiment": rv.run.experiment,
+                    "controller": rv.run.controller,
+                    "freq_hz": m["params"].get("freq_hz"), "flags": m.get("flags", []),
+                    "flag_details": m.get("flag_details", {}),
+                    "e_m_pct": t.get("e_m_pct"), "e_rms_pct": t.get("e_rms_pct"),
+                    "width_pct": h.get("width_pct"), "bandwidth_hz": fr.get("bandwidth_hz"),
+                    "rise_s": st.get("rise_s"), "settling_s": st.get("settling_s"),
+                    "error": m.get("error", "")})
+    return out
+
+
+def summarise(reviewed: Sequence[Reviewed], skipped: Sequence[Skipped] = ()) -> dict[str, Any]:
+    """Our tables beside the paper's (plain JSON-able data). Only valid runs (no flag)
+    enter the tables; flagged runs are listed apart under ``flagged``, unreadable files
+    under ``skipped``."""
+    everything = reviewed
+    reviewed = [rv for rv in reviewed if rv.valid]
     tri = [rv for rv in reviewed if rv.run.experiment == "triangle" and "tracking" in rv.m
            and not is_loaded(rv.run)]
     freqs = sorted({float(rv.m["params"]["freq_hz"]) for rv in tri} | set(paper.TABLE_I))
@@ -169,7 +239,9 @@ def summarise(reviewed: Sequence[Reviewed]) -> dict[str, Any]:
             "timing": timing, "table_ii_definitions": table_ii_definitions(table_ii),
             "stage_vs_loop": stage_vs_loop(reviewed),
             "reductions_100hz": _reductions(table_i, table_ii),
-            "runs": [rv.m for rv in reviewed]}
+            "flagged": _flagged_rows(everything),
+            "skipped": [dataclasses.asdict(sk) for sk in skipped],
+            "runs": [rv.m for rv in everything]}
 
 
 #: Table II widths besides the contract's and eq. (28)'s (hil.review.metrics.table_ii_widths)
@@ -382,6 +454,18 @@ def tables(summary: dict[str, Any]) -> list[tuple[str, list[str], list[list[str]
         out.append(("Real-time timing (/timing)",
                     ["run", "steps", "overruns", "share %", "lateness p99 us", "p99.9 us",
                      "max us", "compute p99 us"], rows_t))
+    if summary.get("flagged"):
+        out.append((FLAGGED_TITLE,
+                    ["run", "experiment", "controller", "f (Hz)", "flags", "e_m %", "e_rms %",
+                     "h/H %", "bandwidth Hz", "rise ms", "settling ms"],
+                    [[r["run_id"], r["experiment"], r["controller"], _f(r["freq_hz"]),
+                      ", ".join(r["flags"]) or "metrics error", _f(r["e_m_pct"]),
+                      _f(r["e_rms_pct"]), _f(r["width_pct"]), _f(r["bandwidth_hz"]),
+                      _f(r["rise_s"], 3, 1e3), _f(r["settling_s"], 3, 1e3)]
+                     for r in summary["flagged"]]))
+    if summary.get("skipped"):
+        out.append((SKIPPED_TITLE, ["file", "reason", "error"],
+                    [[sk["file"], sk["reason"], sk["error"]] for sk in summary["skipped"]]))
     red = summary["reductions_100hz"]
     keys = ("e_m_vs_pi", "e_rms_vs_pi", "hysteresis_vs_open_loop", "hysteresis_vs_pi",
             "hysteresis_vs_open_loop_lag_removed", "hysteresis_vs_pi_lag_removed")
@@ -401,6 +485,7 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
 def _runs_rows(summary: dict[str, Any]) -> list[list[str]]:
     return [[m["run_id"], m["experiment"], m["controller"], str(m["steps"]),
              m["stop_reason"] + (" (truncated)" if m["truncated"] else ""),
+             ", ".join(m.get("flags", [])) or ("valid" if "valid" in m else "-"),
              m.get("error", "")]
             for m in summary["runs"]]
 
@@ -413,6 +498,8 @@ class ReportFiles:
     html: Path
     summary: Path
     figures: list[Path]
+    skipped: tuple[Skipped, ...] = ()
+    flagged: int = 0            #: runs shown apart (flags)
 
 
 Table = tuple[str, list[str], list[list[str]]]
@@ -422,22 +509,24 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
                  title: str = "HIL bench review", notes: Sequence[str] = (),
                  extra_tables: Sequence[Table] = (),
                  extra_figures: Sequence[tuple[str, bytes]] = (),
-                 extra_summary: dict[str, Any] | None = None) -> ReportFiles:
+                 extra_summary: dict[str, Any] | None = None,
+                 skipped: Sequence[Skipped] = ()) -> ReportFiles:
     """Write report.md, report.html, summary.json and the PNG figures into ``out``.
 
     ``extra_tables``, ``extra_figures`` (name, PNG) and ``extra_summary`` (merged into
     summary.json) are what the caller computed besides the runs (the suite's studies).
+    Figures are of valid runs only; flagged runs have their own table, skipped files too.
     """
     if not reviewed:
-        raise LogError("report: no runs given")
+        raise LogError("report: no runs given" if not skipped else no_readable_run(skipped))
     d = Path(out)
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LogError(f"{d}: cannot create the report directory: {exc.strerror or exc}") \
             from None
-    summary = {**summarise(reviewed), **(extra_summary or {})}
-    figs = [*all_figures([rv.run for rv in reviewed if "error" not in rv.m]), *extra_figures]
+    summary = {**summarise(reviewed, skipped), **(extra_summary or {})}
+    figs = [*all_figures([rv.run for rv in reviewed if rv.valid]), *extra_figures]
     fig_paths = []
     for name, png in figs:
         fp = d / f"{name}.png"
@@ -445,7 +534,8 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
         fig_paths.append(fp)
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     tabs = [*tables(summary), *extra_tables]
-    runs_header = ["run", "experiment", "controller", "steps", "stop", "metrics error"]
+    runs_header = ["run", "experiment", "controller", "steps", "stop", "flags",
+                   "metrics error"]
     notes = [*notes, *STATIC_NOTES]
     md = [f"# {title}", "", f"Generated {stamp} from {len(reviewed)} run log(s), "
           "each read alone (MCAP).", ""]
@@ -467,17 +557,19 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
             return f"<td class='diff'>{html.escape(c[2:-2])}</td>"
         return f"<td>{html.escape(c)}</td>"
 
-    def htable(header: list[str], rows: list[list[str]]) -> str:
+    def htable(header: list[str], rows: list[list[str]], cls: str = "") -> str:
         th = "".join(f"<th>{html.escape(x)}</th>" for x in header)
         trs = "".join("<tr>" + "".join(td(c) for c in r) + "</tr>" for r in rows)
-        return f"<table><tr>{th}</tr>{trs}</table>"
+        return f"<table{cls}><tr>{th}</tr>{trs}</table>"
 
     body = [f"<h1>{html.escape(title)}</h1>",
             f"<p>Generated {stamp} from {len(reviewed)} run log(s), each read alone.</p>"]
     if notes:
         body.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
     for t, h, rows in tabs:
-        body += [f"<h2>{html.escape(t)}</h2>", htable(h, rows)]
+        cls = ' class="flagged"' if t == FLAGGED_TITLE else \
+            ' class="skipped"' if t == SKIPPED_TITLE else ""
+        body += [f"<h2{cls}>{html.escape(t)}</h2>", htable(h, rows, cls)]
         note = diff_note(t, rows)
         if note:
             body.append("<p class='diffnote'>" + html.escape(note).replace(
@@ -492,14 +584,17 @@ def write_report(reviewed: Sequence[Reviewed], out: str | Path,
     style = ("body{font-family:sans-serif;max-width:1000px;margin:auto}"
              "table{border-collapse:collapse;margin:8px 0}"
              "td,th{border:1px solid #bbb;padding:3px 7px;text-align:right;font-size:13px}"
-             "img{max-width:100%}.diff{background:#ffe08a;font-weight:bold}")
+             "img{max-width:100%}.diff{background:#ffe08a;font-weight:bold}"
+             ".flagged td{background:#fde3c8;color:#7a3300}h2.flagged{color:#b34700}"
+             ".skipped td{background:#eee;color:#555}")
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
             f"</title><style>{style}</style></head><body>{''.join(body)}</body></html>")
     html_path = d / "report.html"
     html_path.write_text(page, encoding="utf-8")
     sum_path = d / "summary.json"
     sum_path.write_text(json.dumps(summary, indent=2, default=_json_default), encoding="utf-8")
-    return ReportFiles(md_path, html_path, sum_path, fig_paths)
+    return ReportFiles(md_path, html_path, sum_path, fig_paths, tuple(skipped),
+                       len(summary["flagged"]))
 
 
 def _json_default(o: Any) -> Any:
@@ -513,4 +608,6 @@ def report_paths(paths: Sequence[str | Path], out: str | Path) -> ReportFiles:
     files = [f for p in paths for f in expand(p)]
     if not files:
         raise HilError(f"report: no .mcap files in {', '.join(map(str, paths))}")
-    return write_report(review(files), out)
+    skipped: list[Skipped] = []
+    reviewed = review(files, skipped)
+    return write_report(reviewed, out, skipped=skipped)

@@ -91,10 +91,13 @@ class Hysteresis:
     x_grid: np.ndarray
     y_rise: np.ndarray
     y_fall: np.ndarray
+    bins: int = 200            #: bins of x used
+    bins_both: int = 0         #: bins that both branches populate
 
     def summary(self) -> dict[str, float]:
         """JSON-able figures."""
-        return {"h_um": self.h, "range_um": self.H, "width_pct": self.width_pct}  # H as range_um
+        return {"h_um": self.h, "range_um": self.H, "width_pct": self.width_pct,  # H as range_um
+                "bins": self.bins, "bins_both": self.bins_both}
 
 
 # --------------------------------------------------------------------------- tracking
@@ -176,6 +179,7 @@ def best_shift(r: np.ndarray, y: np.ndarray, period_samples: int) -> Tracking:
     yr = yw.reshape(-1, p)
     rp = rw[:p]
     ymax, ymin = yr.max(axis=0), yr.min(axis=0)
+    del yr                         # a copy when y is a strided column: free it now
     if (p + 1) * p <= 4 * _BLOCK:
         exact = _max_err(rp, ymax, ymin, np.arange(p + 1), np.arange(p))
         k_star = int(np.argmin(exact))  # the first minimum: ties go to the smallest k
@@ -184,12 +188,15 @@ def best_shift(r: np.ndarray, y: np.ndarray, period_samples: int) -> Tracking:
     pp = float(rw.max() - rw.min())
     if pp <= 0:
         raise LogError("tracking: the reference does not move (max(r) - min(r) = 0)")
-    shifted = np.roll(rw, k_star)  # r(t - k* Ts); whole periods, so the roll is exact
-    err = yw - shifted
+    err = np.roll(rw, k_star)      # r(t - k* Ts); whole periods, so the roll is exact
+    np.subtract(yw, err, out=err)  # y - r(t - k* Ts), in place (long runs: memory)
+    e_m = max(float(err.max()), -float(err.min()))
+    e_rms = math.sqrt(float(np.dot(err, err)) / n)
+    np.subtract(yw, rw, out=err)
+    e_m0 = max(float(err.max()), -float(err.min()))
     return Tracking(
-        k_star=k_star, shift_s=float("nan"), e_m_pct=100.0 * float(np.abs(err).max()) / pp,
-        e_rms_pct=100.0 * float(np.sqrt(np.mean(err * err))) / pp,
-        e_m_unshifted_pct=100.0 * float(np.abs(yw - rw).max()) / pp,
+        k_star=k_star, shift_s=float("nan"), e_m_pct=100.0 * e_m / pp,
+        e_rms_pct=100.0 * e_rms / pp, e_m_unshifted_pct=100.0 * e_m0 / pp,
         periods=n // p, period_samples=p, pp=pp)
 
 
@@ -228,39 +235,55 @@ def hysteresis_width(x: np.ndarray, y: np.ndarray, bins: int = 200) -> Hysteresi
 
     Samples are split by the sign of dx/dt (central difference); each branch is
     averaged in ``bins`` equal bins of x over the overlap of the two branches; h is
-    the largest gap between the branches over bins that both populate.
+    the largest gap between the branches over bins that both populate. When fewer
+    than a tenth of the bins hold both branches (few samples per period: a sampled
+    triangle puts its rising and falling samples at distinct levels of x), the bins
+    are widened to half the number of distinct levels of x on a branch, so that each
+    holds both; :attr:`Hysteresis.bins` says how many were used.
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
+    if x.shape[0] < 3:
+        raise LogError(f"hysteresis: {x.shape[0]} samples; h/H needs at least a whole period")
     dx = np.gradient(x)
     rise, fall = dx > 0, dx < 0
     if not rise.any() or not fall.any():
         raise LogError("hysteresis: the reference needs both rising and falling parts")
-    lo = max(x[rise].min(), x[fall].min())
-    hi = min(x[rise].max(), x[fall].max())
+    inf = math.inf
+    lo = max(float(np.min(x, where=rise, initial=inf)), float(np.min(x, where=fall, initial=inf)))
+    hi = min(float(np.max(x, where=rise, initial=-inf)),
+             float(np.max(x, where=fall, initial=-inf)))
     if not hi > lo:
         raise LogError("hysteresis: the rising and falling branches do not overlap in x")
+
+    def branches(nb: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        def branch(sel: np.ndarray) -> np.ndarray:
+            inside = sel & (x >= lo) & (x <= hi)
+            idx = np.minimum(((x[inside] - lo) / (hi - lo) * nb).astype(np.int64), nb - 1)
+            cnt = np.bincount(idx, minlength=nb)
+            tot = np.bincount(idx, weights=y[inside], minlength=nb)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+
+        yr, yf = branch(rise), branch(fall)
+        return yr, yf, ~(np.isnan(yr) | np.isnan(yf))
+
+    yr, yf, both = branches(bins)
+    if int(both.sum()) < max(1, bins // 10):
+        levels = min(np.unique(x[rise]).shape[0], np.unique(x[fall]).shape[0])
+        bins = max(1, min(bins, levels // 2))
+        yr, yf, both = branches(bins)
+    if not both.any():
+        raise LogError(f"hysteresis: no bin of x holds both branches ({int(rise.sum())} rising, "
+                       f"{int(fall.sum())} falling samples); h/H needs a few samples on each "
+                       "branch of a period")
     edges = np.linspace(lo, hi, bins + 1)
     centres = 0.5 * (edges[1:] + edges[:-1])
-
-    def branch(sel: np.ndarray) -> np.ndarray:
-        xs, ys = x[sel], y[sel]
-        inside = (xs >= lo) & (xs <= hi)
-        idx = np.minimum(((xs[inside] - lo) / (hi - lo) * bins).astype(np.int64), bins - 1)
-        cnt = np.bincount(idx, minlength=bins)
-        tot = np.bincount(idx, weights=ys[inside], minlength=bins)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
-
-    yr, yf = branch(rise), branch(fall)
-    both = ~(np.isnan(yr) | np.isnan(yf))
-    if not both.any() and bins > 2:
-        # a slow loop (few samples a period): no bin holds both branches; halve the bins
-        return hysteresis_width(x, y, bins // 2)
     h = float(np.abs(yr[both] - yf[both]).max())
     big_h = float(y.max() - y.min())
     return Hysteresis(h=h, H=big_h, width_pct=100.0 * h / big_h if big_h > 0 else math.nan,
-                      x_grid=centres, y_rise=yr, y_fall=yf)
+                      x_grid=centres, y_rise=yr, y_fall=yf, bins=bins,
+                      bins_both=int(both.sum()))
 
 
 def aligned_hysteresis(x: np.ndarray, y: np.ndarray, period_samples: int,
