@@ -194,7 +194,7 @@ def test_compare_on_folders_skips_and_lists_flagged(
     assert main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert len(res["rows"]) == 1 and res["rows"][0]["runs_a"] == 1 == res["rows"][0]["runs_b"]
-    assert res["rows"][0]["figures"]["e_m %"]["change_pct"] == pytest.approx(0.0, abs=1e-12)
+    assert res["rows"][0]["figures"]["e_m_pct"]["change_pct"] == pytest.approx(0.0, abs=1e-12)
     assert sorted((f["set"], f["run_id"]) for f in res["flagged"]) == [
         ("a", "sat"), ("a", "stopped"), ("b", "sat"), ("b", "stopped")]
     assert sorted(sk["reason"] for sk in res["skipped"]) == sorted(2 * list(REASONS.values()))

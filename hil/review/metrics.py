@@ -375,13 +375,14 @@ def run_metrics(run: Run) -> dict[str, Any]:
             if hy is not None:
                 out["hysteresis"] = {**hy.summary(), "width_lag_removed_pct":
                                      None if hl is None else hl.width_pct,
-                                     **table_ii_widths(run, tw)}
+                                     **(attempt("hysteresis_table_ii",
+                                                lambda: table_ii_widths(run, tw)) or {})}
                 h_floor = hysteresis_floor(sigma[0], n, hy.bins)
                 out["hysteresis"]["h_noise_floor_um"] = h_floor
                 if hy.h < NOISE_FACTOR * h_floor:
                     a.add("noise_floor", hysteresis=["h_um"], sensor_rms_um=sigma[0],
                           source=sigma[1])
-            stage = stage_figures(run, tw)
+            stage = attempt("stage", lambda: stage_figures(run, tw))
             if stage is not None:
                 out["stage"] = stage
     elif kind == "noise":
