@@ -62,7 +62,7 @@ def _number(run: Run, key: str, default: float | None = None) -> float:
 
 
 #: the /loop and /timing fields the metrics read (``read_run(columns=...)``)
-LOOP_COLUMNS = ("k", "t_ns", "r_um", "y_um", "y", "flags")
+LOOP_COLUMNS = ("k", "t_ns", "r_um", "y_um", "y", "u", "flags")
 TIMING_COLUMNS = ("lateness_ns", "compute_ns", "overruns")
 
 
