@@ -300,7 +300,8 @@ def aligned_hysteresis(x: np.ndarray, y: np.ndarray, period_samples: int,
     part of the hysteresis's own width as well as the lag: on a loop whose branches are
     w apart at mid-travel and meet at the tips, the aligned width is w / 2 (tested).
     ``x`` must hold whole periods (it is rolled). Up to 64 shifts are tried exhaustively;
-    beyond, every ``kmax // 64``-th, then every shift around the best of those.
+    beyond, every ``kmax // 64``-th, then every shift around the best of those, on the
+    first :data:`SEARCH_PERIODS` periods.
     """
     p = int(period_samples)
     n = (min(x.shape[0], y.shape[0]) // p) * p
@@ -309,16 +310,25 @@ def aligned_hysteresis(x: np.ndarray, y: np.ndarray, period_samples: int,
                        f"{x.shape[0]} samples)")
     xw = np.asarray(x[:n], dtype=np.float64)
     yw = np.asarray(y[:n], dtype=np.float64)
+    # the shift is searched on the first SEARCH_PERIODS whole periods (a steady loop's lag
+    # is the same in every period; a long log would otherwise cost ~100 widths of the whole
+    # window), the width then taken over the whole window at that shift
+    ns = min(n, p * SEARCH_PERIODS)
+    xs, ys = xw[:ns], yw[:ns]
     kmax = p // 4
     step = max(1, kmax // 64)
-    widths = {k: hysteresis_width(np.roll(xw, k), yw, bins).width_pct
+    widths = {k: hysteresis_width(np.roll(xs, k), ys, bins).width_pct
               for k in range(0, kmax + 1, step)}
     k0 = min(widths, key=lambda k: (widths[k], k))
     for k in range(max(0, k0 - step), min(kmax, k0 + step) + 1):
         if k not in widths:
-            widths[k] = hysteresis_width(np.roll(xw, k), yw, bins).width_pct
+            widths[k] = hysteresis_width(np.roll(xs, k), ys, bins).width_pct
     k_best = min(widths, key=lambda k: (widths[k], k))
     return hysteresis_width(np.roll(xw, k_best), yw, bins), k_best
+
+
+#: whole periods the branch-aligning shift is searched on (:func:`aligned_hysteresis`)
+SEARCH_PERIODS = 8
 
 
 def h1_estimate(r: np.ndarray, y: np.ndarray, fs_hz: float, band_hz: tuple[float, float],
