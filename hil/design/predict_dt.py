@@ -180,19 +180,15 @@ def discrete_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
         period that is not > 0, or an interpolation order < 1.
     """
     ts = timing.ts_s
-    zd = zd if zd is not None else zoh(plant, ts)
     taps = _taps(g, tau_s, timing)
-    fir = taps.as_fir() if taps is not None else np.zeros(1)
-    delay = timing.delay_samples
+    gd, fd = _plant_and_dpf(plant, g, taps, timing, zd)
     w_ny = np.pi / ts
     w_lo = min(reference_frequency(plant, tau_s) * 1e-4, w_ny * 1e-5)
     w = np.logspace(np.log10(w_lo), np.log10(w_ny), n)
 
     def outer(ww: FArr) -> CArr:
-        z = np.exp(1j * np.asarray(ww, float) * ts)
-        gd = zoh_response(zd, z) * z ** (-delay)
-        fd = g * (1.0 - np.polyval(fir[::-1], 1.0 / z)) if taps is not None else 0.0 * z
-        return np.asarray(gd / (1.0 - gd * fd), dtype=np.complex128)
+        gw = gd(ww)
+        return np.asarray(gw / (1.0 - gw * fd(ww)), dtype=np.complex128)
 
     def integ(ww: FArr) -> CArr:
         z = np.exp(1j * np.asarray(ww, float) * ts)
@@ -254,15 +250,23 @@ def input_loop_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
         :func:`hil.design.locus.loop_margins`.
     """
     base = discrete_model(plant, g, tau_s, timing, n=n)
+    gd, fd = _plant_and_dpf(plant, g, _taps(g, tau_s, timing), timing, None)
+    return InputLoopModel("discrete", gd, base.integ, base.w_grid, ts_s=timing.ts_s,
+                          info={**base.info, "broken_at": "plant input"}, dpf=fd)
+
+
+def _plant_and_dpf(plant: Plant, g: float, taps: DelayTaps | None, timing: BenchTiming,
+                   zd: Zoh | None) -> tuple[RespFn, RespFn]:
+    """``Gd(w) = z^-(c+d) G_zoh(z)`` and ``Fd(w) = g (1 - sum taps z^-i)`` at ``z = e^{jwTs}``
+    (``Fd = 0`` without taps: PI alone)."""
     ts = timing.ts_s
-    zd = zoh(plant, ts)
-    taps = _taps(g, tau_s, timing)
+    zz = zd if zd is not None else zoh(plant, ts)
     fir = taps.as_fir() if taps is not None else np.zeros(1)
     delay = timing.delay_samples
 
     def gd(ww: FArr) -> CArr:
         z = np.exp(1j * np.asarray(ww, float) * ts)
-        return np.asarray(zoh_response(zd, z) * z ** (-delay), dtype=np.complex128)
+        return np.asarray(zoh_response(zz, z) * z ** (-delay), dtype=np.complex128)
 
     def fd(ww: FArr) -> CArr:
         z = np.exp(1j * np.asarray(ww, float) * ts)
@@ -270,8 +274,7 @@ def input_loop_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
             return np.zeros_like(z)
         return np.asarray(g * (1.0 - np.polyval(fir[::-1], 1.0 / z)), dtype=np.complex128)
 
-    return InputLoopModel("discrete", gd, base.integ, base.w_grid, ts_s=ts,
-                          info={**base.info, "broken_at": "plant input"}, dpf=fd)
+    return gd, fd
 
 
 @dataclass(frozen=True)

@@ -26,14 +26,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from hil.compute.engine import Batch
-from hil.design.locus import FreqModel, bandwidth, loop_margins, peak_db
+from hil.design.locus import FreqModel, bandwidth, flat_band, loop_margins, peak_db
 from hil.design.plant import Plant
 from hil.design.predict_ct import closed_loop_dde, spectral_abscissa
 from hil.design.predict_dt import BenchTiming, closed_loop, discrete_abscissa, discrete_model
 from hil.design.roots import single_threaded_blas
+from hil.design.tracking import triangle_em
 from hil.design.variants import move_resonance, resonance
 from hil.errors import DesignError, HilError
 
@@ -188,70 +188,23 @@ def plant_variant(plant: Plant, params: Mapping[str, float]) -> Plant:
 
 # ---------------------------------------------------------------- the figures
 def flat_band_hz(model: FreqModel, kp: float, ki: float, tol_db: float = 1.0) -> float:
-    """The +/-``tol_db`` flat band of ``T``, Hz: up to the first ``w`` with ``|20 log|T|| > tol``.
-
-    Parameters
-    ----------
-    model : FreqModel
-        Continuous or discrete outer loop.
-    kp, ki : float
-        PI gains.
-    tol_db : float
-        Half-width of the band, dB.
-
-    Returns
-    -------
-    float
-        Refined by Brent's method between the grid points around the exit; the grid's
-        top (Nyquist for a discrete model) when ``|T|`` stays in the band.
-    """
-    w = model.w_grid
-    db = 20 * np.log10(np.abs(model.closed(kp, ki)))
-    out = np.flatnonzero(np.abs(db) > tol_db)
-    if out.size == 0:
-        return float(w[-1] / (2 * np.pi))
-    i = int(out[0])
-    if i == 0:
-        return float(w[0] / (2 * np.pi))
-    side = math.copysign(tol_db, db[i])
-
-    def fun(x: float) -> float:
-        return float(20 * np.log10(np.abs(model.closed(kp, ki, [x])[0])) - side)
-
-    return float(brentq(fun, float(w[i - 1]), float(w[i]), xtol=1e-9 * w[i])) / (2 * np.pi)
+    """The +/-``tol_db`` flat band of ``T``, Hz (:func:`hil.design.locus.flat_band`)."""
+    return flat_band(model, kp, ki, tol_db) / (2 * np.pi)
 
 
 def predicted_em_pct(model: FreqModel, kp: float, ki: float, freq_hz: float = EM_FREQ_HZ
                      ) -> float:
-    """e_m (eq. 27, best shift) of a triangle in periodic steady state, % of peak to peak.
-
-    The sampled loop's periodic response to a triangle of period ``P = 1 / (f Ts)``
-    samples (an integer) is exact from its harmonics: ``Y_k = T(e^{j 2 pi k / P}) R_k``.
+    """e_m (eq. 27, best shift) of a triangle in periodic steady state, % of peak to peak
+    (:func:`hil.design.tracking.triangle_em`, the joint design's objective).
 
     Raises
     ------
     DesignError
-        For a continuous model, or when ``1 / (f Ts)`` is not an integer.
+        For a continuous model, or when ``1 / (f Ts)`` is not a whole number >= 4.
     """
     if model.ts_s is None:
         raise DesignError("predicted e_m: needs the sampled loop (a discrete model)")
-    pf = 1.0 / (freq_hz * model.ts_s)
-    p = round(pf)
-    if abs(pf - p) > 1e-9 * pf or p < 4:
-        raise DesignError(f"predicted e_m at {freq_hz:g} Hz: T/Ts = {pf:.6g} is not an "
-                          f"integer >= 4")
-    j = np.arange(p)
-    r = 1.0 - 2.0 * np.abs(2.0 * j / p - 1.0)          # triangle, peak to peak 2, mean 0
-    rk = np.fft.rfft(r)
-    k = np.arange(rk.size)
-    w = 2 * np.pi * k / (p * model.ts_s)
-    t = np.empty(k.size, dtype=np.complex128)
-    t[1:] = model.closed(kp, ki, w[1:])
-    t[0] = 1.0 if ki != 0 else model.closed(kp, ki, [w[1] * 1e-6])[0]
-    y = np.fft.irfft(rk * t, n=p)
-    shifted = r[(j[None, :] - j[:, None]) % p]         # row s: r(j - s)
-    e_m = np.abs(y[None, :] - shifted).max(axis=1).min()
-    return float(100 * e_m / 2.0)
+    return triangle_em(model, kp, ki, freq_hz)
 
 
 @dataclass(frozen=True)
