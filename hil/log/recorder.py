@@ -327,10 +327,9 @@ class Recorder:
         rows["cdr"] = np.frombuffer(_CDR, dtype="V4")[0]
         rows["i"], rows["t_ns"], rows["y"] = i, t, y_v
         rows["y_um"] = y_v / v_per_um
-        data = rows.tobytes()
-        size = _STAGE_REC.itemsize
-        self._submit(("chunk", STAGE_CH, [data[j: j + size] for j in range(0, len(data), size)],
-                      size))
+        # one buffer of fixed-size records (no per-message slicing: this may run in a
+        # real-time step's slack)
+        self._submit(("chunk", STAGE_CH, [rows.tobytes()], _STAGE_REC.itemsize))
 
     def loop_block(self, k0: int, **cols: np.ndarray) -> None:
         """``/loop`` messages for steps k0, k0+1, ... at once (synthetic logs, tests).
@@ -408,7 +407,9 @@ class Recorder:
 
     def _submit(self, item: tuple[Any, ...] | None) -> None:
         if item is not None and item[0] == "chunk":
-            self.messages += len(item[2])
+            recs, size = item[2], item[3]
+            # fixed-size records may come as one buffer (stage_block): count records
+            self.messages += (sum(map(len, recs)) // size) if size else len(recs)
         if not self.threaded:
             # as in the writer thread: a failed write is reported by close(), the loop
             # (and its stop ramp) goes on

@@ -32,6 +32,7 @@ A bench file is YAML::
     dpf_interp_order: 1           # fractional delay: Lagrange order (1 = linear)
     record:
       can_frames: false           # every CAN frame of the run on the log's /can channel
+      stage: true                 # the in-process emulator's truth grid on /stage
     loop:
       compute_delay_samples: 1    # 1: u_k (from y_k) applied at SYNC k+1 (a link);
                                   # 0: held from SYNC k (single-rate board; ideal link only)
@@ -95,6 +96,7 @@ class Record:
     """What the run log holds besides the loop (``record:``)."""
 
     can_frames: bool = False      #: every CAN frame on ``/can`` (hil.log.canframes)
+    stage: bool = True            #: the in-process emulated stage's truth grid on ``/stage``
 
 
 @dataclass(frozen=True)

@@ -461,6 +461,9 @@ class Record(Strict):
 
     can_frames: bool = Field(False, description="every CAN frame of the run on the log's /can "
                              "channel (hil export --can turns it into .asc/.blf/.log)")
+    stage: bool = Field(True, description="the in-process emulator's stage between samples on "
+                        "the log's /stage channel (its truth grid, emulator.truth_rate_hz); "
+                        "false: no /stage, the loop's samples only")
 
 
 class Loop(Strict):

@@ -115,7 +115,7 @@ def node_for_bench(bench: Bench, cfg: BoxConfig) -> EmulatorNode:
         raise LinkError(f"{bench.source}: this bench names no emulator")
     ecfg = emulator_config(bench.emulator, bench.source, Path(bench.source).parent)
     stage = StageModel(ecfg, bench.ts_s, compute_delay_samples=bench.compute_delay_samples,
-                       record_truth=True)
+                       record_truth=bench.record.stage)
     full = (1 << cfg.dac.bits) - 1
     span = cfg.dac.max_v - cfg.dac.min_v
     initial = int(min(max(round((bench.limits.safe_v - cfg.dac.min_v) / span * full), 0), full))

@@ -389,6 +389,10 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
     timeout = bcfg.timeout_s
     every = health_every(bcfg.heartbeat_timeout_s, ts)
     phase = every // 2
+    # /stage in small pieces: in real time each is written in one step's slack, half a
+    # chunk away from the /loop and /timing chunk writes
+    truth_every = bench.realtime.chunk_steps if realtime else every
+    truth_phase = truth_every // 2
     late_window = max(math.ceil(timeout / ts), 1)   # a sample later than this is lost
     pending: dict[int, int] = {}       # seq -> step of held steps still waiting for a sample
     r_um_list: list[float] = []
@@ -510,9 +514,9 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
                     reason = got_signal[0]
                     detail = f"at step {k - 1}"
                     break
+                if truth is not None and k % truth_every == truth_phase:  # /stage so far
+                    rec.stage_block(*truth.drain_truth(), truth_m, sens)
                 if k % every == phase:
-                    if truth is not None:  # the stage between samples so far, on /stage
-                        rec.stage_block(*truth.drain_truth(), truth_m, sens)
                     if not box.health().alive:
                         reason, detail = StopReason.HEARTBEAT_LOST, f"at step {k - 1}"
                         break

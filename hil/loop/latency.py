@@ -161,7 +161,9 @@ def _executive_round(bench: Bench, design: Design, seconds: float, folder: Path,
     # the far end is always the in-process emulator (checked above): the pre-flight gate,
     # which guards a real stage, is overridden so that any Ts can be timed (a design
     # predicted unstable at this Ts is recorded as a warning in the round's log)
-    res = run(bench, design, exp, "pi+dpf", out=folder / f"executive-{index}.mcap",
+    # and, as on a real box, no /stage: the emulator's truth grid is not what is timed
+    real_like = dataclasses.replace(bench, record=dataclasses.replace(bench.record, stage=False))
+    res = run(real_like, design, exp, "pi+dpf", out=folder / f"executive-{index}.mcap",
               force=True)
     if res.exit_code not in (0, 24):
         raise ConfigError(f"latency: the executive's round {index} stopped: "
