@@ -214,12 +214,17 @@ def reduced_floquet_matrix(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DE
     a, b = _check(A, B, tau_s, m)
     if balanced:
         a, b = balance(a, b)
-    n = a.shape[0]
-    h = tau_s / m
     u_b, sv, vt_b = np.linalg.svd(b)
     r = int(np.sum(sv > rank_tol * max(float(sv[0]) if sv.size else 0.0, 1e-300)))
-    ub = u_b[:, :r] * sv[:r]          # B = ub @ vb^T
-    vbt = vt_b[:r, :]
+    return _reduced(a, u_b[:, :r] * sv[:r], vt_b[:r, :], tau_s, m)   # B = ub @ vb^T
+
+
+def _reduced(a: NDArray[np.float64], ub: NDArray[np.float64], vbt: NDArray[np.float64],
+             tau_s: float, m: int) -> NDArray[np.float64]:
+    """``V^T P^{-1} U`` for ``B = ub @ vbt`` (``ub``: n x r, ``vbt``: r x n)."""
+    n = a.shape[0]
+    r = ub.shape[1]
+    h = tau_s / m
     e1, e2, f_left, g_left = _blocks(a, h)
     fu = [f @ ub for f in f_left]
     gu = [g @ ub for g in g_left]
@@ -286,10 +291,10 @@ def multipliers(A: ArrayLike, B: ArrayLike, tau_s: float, m: int = DEFAULT_M, *,
     if not balanced:
         a, b = balance(a, b)
     n = a.shape[0]
-    sv = np.linalg.svd(b, compute_uv=False)
+    u_b, sv, vt_b = np.linalg.svd(b)      # one SVD: the rank and the factors of B
     r = int(np.sum(sv > 1e-12 * max(float(sv[0]), 1e-300)))
     if (m + 1) * r + n < (m + 1) * n:
-        mat = reduced_floquet_matrix(a, b, tau_s, m, balanced=False)
+        mat = _reduced(a, u_b[:, :r] * sv[:r], vt_b[:r, :], tau_s, m)
     else:
         mat = floquet_matrix(a, b, tau_s, m, balanced=False)
     mu = np.linalg.eigvals(mat)

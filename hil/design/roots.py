@@ -626,28 +626,45 @@ def _grkm_roots(ab: NDArray[np.float64], bb: NDArray[np.float64], tau: float, m:
     start = 0
     batch = count // 2 + 1
     ok = True
+    # multipliers are taken in chunks of ``batch``, the stop test after each chunk. The
+    # refinement of those that can matter runs in one vectorized call ahead of the
+    # chunks: a multiplier's refinement does not depend on the others refined with it,
+    # so the outcome is that of refining chunk by chunk
+    ln_mu = np.log(np.abs(mu))
+    done: list[tuple[complex, bool, float, complex]] = []
     while start < mu.size:
-        chunk = mu[start:start + batch]
-        for z, good, err, z_grkm in _roots_of(ab, bb, tau, chunk):
+        stop = min(start + batch, mu.size)
+        if stop > len(done):
+            ahead = max(stop, _ahead(ln_mu, tau, count, batch))
+            done.extend(_roots_of(ab, bb, tau, mu[len(done):ahead]))
+        for z, good, err, z_grkm in done[start:stop]:
+            start += 1
             if good and col.has(z):
                 # Newton landed on another multiplier's root: the same root seen twice
                 # (a near-real multiplier and its conjugate), or this one's is lost
                 if any(abs(z_grkm - o) * tau < 1e-3 for o in col.z):
-                    start += 1
                     continue
                 z, good = z_grkm, False
                 err = float(_backward_error(ab, bb, tau, np.array([z]))[0])
-            if start == 0 and not good:
+            if start == 1 and not good:
                 ok = False
             col.add(z, good, err)
-            start += 1
         res = col.result(count, m, w0)
         # enough roots, and the next multiplier cannot give one further right
         if res.roots.size >= count:
             worst = res.roots[count - 1].real / w0
-            if start >= mu.size or np.log(np.abs(mu[start])) / tau < worst - STOP_MARGIN / tau:
+            if start >= mu.size or ln_mu[start] / tau < worst - STOP_MARGIN / tau:
                 return res, ok
     return col.result(count, m, w0), ok
+
+
+def _ahead(ln_mu: NDArray[np.float64], tau: float, count: int, batch: int) -> int:
+    """How many multipliers to refine in the first vectorized call: those whose
+    ``ln|mu| / tau`` lies within the stop margin (and a little more) of the one whose
+    root is likely the ``count``-th (a guess; any value gives the same roots)."""
+    k = min(ln_mu.size - 1, count // 2)
+    floor = ln_mu[k] - STOP_MARGIN - 0.2
+    return max(batch, int(np.searchsorted(-ln_mu, -floor, side="right")))
 
 
 def _roots_of(a: NDArray[np.float64], b: NDArray[np.float64], tau: float,
