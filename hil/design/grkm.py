@@ -239,13 +239,18 @@ def _reduced(a: NDArray[np.float64], ub: NDArray[np.float64], vbt: NDArray[np.fl
         pw[j] = pw[j - 1] @ e2
     # even rows: y_{2i} = E2^i y_0 + sum_{l<i} E2^{i-1-l} (G-blocks of pair l); with
     # T[i-1, l] = E2^{i-1-l} (l <= i-1), a lower-triangular block Toeplitz matrix
-    padded = np.concatenate([np.zeros((half - 1, n, n)), pw[:half]])
+    # (its distinct blocks E2^j G_c, j < half, are formed once, then laid out by lag)
     lag = np.subtract.outer(np.arange(half), np.arange(half)) + (half - 1)
-    toep = padded[lag]                                  # T[i', l, a, b], zero for l > i'
+    zero = np.zeros((half - 1, n, r))
+
+    def toeplitz(gc: NDArray[np.float64]) -> NDArray[np.float64]:
+        pg = np.concatenate([zero, np.einsum("jab,bk->jak", pw[:half], gc)])
+        return np.ascontiguousarray(pg[lag].transpose(0, 2, 1, 3))   # [i', a, l, k]
+
     even = np.zeros((half + 1, n, half + 1, 2, r))
-    even[1:, :, :half, 0, :] = np.einsum("ilab,bk->ialk", toep, gu[0])
-    even[1:, :, :half, 1, :] = np.einsum("ilab,bk->ialk", toep, gu[1])
-    even[1:, :, 1:, 0, :] += np.einsum("ilab,bk->ialk", toep, gu[2])
+    even[1:, :, :half, 0, :] = toeplitz(gu[0])
+    even[1:, :, :half, 1, :] = toeplitz(gu[1])
+    even[1:, :, 1:, 0, :] += toeplitz(gu[2])
     cols = (half + 1) * 2 * r
     even_w = np.concatenate([even.reshape(half + 1, n, cols), pw], axis=2)
     # odd rows: y_{2i+1} = E1 y_{2i} + (F-blocks of pair i)

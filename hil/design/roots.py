@@ -741,6 +741,11 @@ def dpf_root_set(plant: Plant, g: float, tau_s: float, count: int = 1,
                               radius=dpf_radius(plant, g, tau_s))
 
 
+#: relative grid of :func:`dpf_radius`'s table (a constant: formed once)
+_RADIUS_GRID = np.geomspace(1e-6, 1e9, 240)
+_RADIUS_GRID.flags.writeable = False
+
+
 def dpf_radius(plant: Plant, g: float, tau_s: float) -> Callable[[float], float]:
     """A bound on ``|s|`` of the DPF loop's roots with ``Re s >= sigma``.
 
@@ -768,7 +773,7 @@ def dpf_radius(plant: Plant, g: float, tau_s: float) -> Callable[[float], float]
             lead = float(plant.den[0])
             nb = np.abs(np.asarray(plant.num, dtype=float)) * abs(g) / abs(lead)
             top = max(float(np.max(poles)) if poles.size else 0.0, 1e-12)
-            grid = top * (1.0 + np.geomspace(1e-6, 1e9, 240))
+            grid = top * (1.0 + _RADIUS_GRID)
             with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
                 val = np.polyval(nb, grid) / np.prod(grid[:, None] - poles[None, :], axis=1)
             cache.append((grid, val))
