@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from hil.errors import DesignError
@@ -52,6 +53,8 @@ __all__ = [
     "multipliers",
     "reduced_floquet_matrix",
 ]
+
+_DGEEV = lapack.get_lapack_funcs("geev", dtype=np.float64)
 
 #: default number of intervals. On the paper's stage the raw GRKM root has a relative
 #: error ~1e-7 at m = 20 (6e-9 at m = 40); :func:`hil.design.roots.rightmost_roots` refines it
@@ -72,6 +75,26 @@ def check_matrices(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDA
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         raise DesignError("A and B: expected finite entries")
     return a, b
+
+
+def real_eigvals(x: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """Eigenvalues of a real square matrix by LAPACK ``dgeev`` (no eigenvectors).
+
+    The same routine as :func:`numpy.linalg.eigvals` without its per-call overhead (the
+    root finder calls it on small matrices many times); raises
+    :class:`numpy.linalg.LinAlgError` as it does.
+    """
+    if not np.all(np.isfinite(x)):
+        raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
+    wr, wi, _, _, info = _DGEEV(x, compute_vl=0, compute_vr=0)
+    if info > 0:
+        raise np.linalg.LinAlgError("Eigenvalues did not converge")
+    if info < 0:
+        raise ValueError(f"dgeev: illegal value in argument {-info}")
+    out = np.empty(wr.shape, dtype=np.complex128)
+    out.real = wr
+    out.imag = wi
+    return out
 
 
 def _check(A: ArrayLike, B: ArrayLike, tau_s: float, m: int) -> tuple[

@@ -256,8 +256,8 @@ def _scaled_eig(a: NDArray[np.float64], b: NDArray[np.float64], tau_s: float) ->
 ]:
     """As :func:`_scaled`, with ``eig(A')`` and ``eig(A' + B')`` of the scaled problem."""
     ab, bb = grkm.balance(a, b)          # a diagonal similarity: the same for A / w0
-    ea = np.asarray(np.linalg.eigvals(ab), dtype=np.complex128)
-    eab = np.asarray(np.linalg.eigvals(ab + bb), dtype=np.complex128)
+    ea = grkm.real_eigvals(ab)
+    eab = grkm.real_eigvals(ab + bb)
     ev = np.abs(np.concatenate([ea, eab]))
     big = float(np.max(ev)) if ev.size else 0.0
     ev = ev[ev > 1e-12 * big] if big > 0 else ev[:0]
@@ -516,7 +516,7 @@ def rightmost_root_set(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,
     if sig * t > SHIFT_AT:
         ab = ab - sig * np.eye(ab.shape[0])
         bb = bb * np.exp(-sig * t)
-        ev0 = np.asarray(np.linalg.eigvals(ab + bb), dtype=np.complex128)
+        ev0 = grkm.real_eigvals(ab + bb)
         ea = ea - sig
     else:
         sig = 0.0
@@ -649,9 +649,9 @@ def _grkm_roots(ab: NDArray[np.float64], bb: NDArray[np.float64], tau: float, m:
             if start == 1 and not good:
                 ok = False
             col.add(z, good, err)
-        res = col.result(count, m, w0)
         # enough roots, and the next multiplier cannot give one further right
-        if res.roots.size >= count:
+        if len(col.z) >= count:
+            res = col.result(count, m, w0)
             worst = res.roots[count - 1].real / w0
             if start >= mu.size or ln_mu[start] / tau < worst - STOP_MARGIN / tau:
                 return res, ok
