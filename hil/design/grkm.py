@@ -80,9 +80,23 @@ def check_matrices(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDA
 def real_eigvals(x: NDArray[np.float64]) -> NDArray[np.complex128]:
     """Eigenvalues of a real square matrix by LAPACK ``dgeev`` (no eigenvectors).
 
-    The same routine as :func:`numpy.linalg.eigvals` without its per-call overhead (the
-    root finder calls it on small matrices many times); raises
-    :class:`numpy.linalg.LinAlgError` as it does.
+    The routine :func:`numpy.linalg.eigvals` calls, without its per-call overhead (the
+    root finder solves small eigenproblems in every evaluation).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, n)
+        Real matrix.
+
+    Returns
+    -------
+    ndarray of complex, shape (n,)
+        In LAPACK's order (a conjugate pair: ``+Im`` first).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        On non-finite entries or when the QR iteration does not converge (as numpy).
     """
     if not np.all(np.isfinite(x)):
         raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
