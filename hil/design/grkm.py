@@ -55,6 +55,7 @@ __all__ = [
 ]
 
 _DGEEV = lapack.get_lapack_funcs("geev", dtype=np.float64)
+_DGEBAL = lapack.get_lapack_funcs("gebal", dtype=np.float64)
 
 #: default number of intervals. On the paper's stage the raw GRKM root has a relative
 #: error ~1e-7 at m = 20 (6e-9 at m = 40); :func:`hil.design.roots.rightmost_roots` refines it
@@ -159,8 +160,13 @@ def balance(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np
     """
     a = np.asarray(A, dtype=float)
     b = np.asarray(B, dtype=float)
-    _, (scale, _) = sla.matrix_balance(np.abs(a) + np.abs(b), permute=False, separate=True)
-    d = np.asarray(scale, dtype=float)
+    # LAPACK's dgebal, scaling only (what scipy.linalg.matrix_balance(permute=False)
+    # calls), without the wrapper's per-call overhead
+    _, lo, hi, scale, info = _DGEBAL(np.abs(a) + np.abs(b), scale=1, permute=0)
+    if info < 0:
+        raise ValueError(f"dgebal: illegal value in argument {-info}")
+    d = np.ones(a.shape[0])
+    d[lo:hi + 1] = scale[lo:hi + 1]
     return a * d[None, :] / d[:, None], b * d[None, :] / d[:, None]
 
 
