@@ -186,6 +186,9 @@ class Recorder:
         self.messages = 0              #: messages handed to the writer
         self._loop: list[bytes] = []
         self._timing: list[bytes] = []
+        # the first /timing chunk is half as long: its chunks are then written half a chunk
+        # away from /loop's, not in the same step (a real-time step's slack holds one)
+        self._timing_limit = max(self.chunk_steps // 2, 1)
         self._can: list[bytes] = []
         self.can_frames = can_frames
         self._can_seq = 0
@@ -299,8 +302,9 @@ class Recorder:
         buf = self._timing
         buf.append(_TIMING_REC.pack(5, _TIMING_LEN, TIMING_CH, k & 0xFFFFFFFF, lt,
                                     lt, _CDR, k, t_start_ns, compute_ns, lateness_ns, overruns))
-        if len(buf) >= self.chunk_steps:
+        if len(buf) >= self._timing_limit:
             self._flush_timing()
+            self._timing_limit = self.chunk_steps
 
     def can_frame(self, t_ns: int, can_id: int, flags: int, data: bytes) -> None:
         """One ``/can`` message (a :data:`drivers.tap.FrameSink`); needs ``can_frames``."""

@@ -389,10 +389,10 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
     timeout = bcfg.timeout_s
     every = health_every(bcfg.heartbeat_timeout_s, ts)
     phase = every // 2
-    # /stage in small pieces: in real time each is written in one step's slack, half a
-    # chunk away from the /loop and /timing chunk writes
+    # /stage in small pieces: in real time each is written in one step's slack, away
+    # from the /loop (phase 0) and /timing (phase 1/2) chunk writes
     truth_every = bench.realtime.chunk_steps if realtime else every
-    truth_phase = truth_every // 2
+    truth_phase = (3 * truth_every) // 4 if realtime else truth_every // 2   # /timing at 1/2
     late_window = max(math.ceil(timeout / ts), 1)   # a sample later than this is lost
     pending: dict[int, int] = {}       # seq -> step of held steps still waiting for a sample
     r_um_list: list[float] = []
