@@ -130,3 +130,19 @@ def test_a_delay_too_long_to_predict_is_refused_quickly(tmp_path: Path) -> None:
                {"pi": {"kp": 0.3, "ki": 2800.0}, "dpf": {"tau_s": 10.0, "g": 0.3292}})
     gate = preflight(bench(tmp_path), d, "pi+dpf")        # 200,000 samples: not predicted
     assert not gate.ok and not gate.checked and "200000 samples" in gate.text
+
+
+def test_metrics_of_a_refused_run_say_it_took_no_step(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """The refused run's 0-step log is a whole, valid log: `hil metrics` reports it (exit 0,
+    not valid, flag not_run with the stop reason), it does not call it unreadable."""
+    b = bench(tmp_path)
+    res = run(b, paper_design(kp=3.0), make("step", {}), "pi+dpf", out=tmp_path / "no.mcap",
+              box=NeverOpened())
+    assert res.exit_code == 4
+    capsys.readouterr()
+    assert hil_main(["metrics", str(res.path), "--json"]) == 0
+    (m,) = json.loads(capsys.readouterr().out)["runs"]
+    assert (m["steps"], m["valid"], m["flags"]) == (0, False, ["not_run"])
+    assert m["flag_details"]["not_run"]["stop_reason"] == "preflight_refused"
+    assert "took no step" in m["unavailable"]["figures"]

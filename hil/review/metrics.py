@@ -23,6 +23,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from struct import error as struct_error
 from typing import Any
 
 import numpy as np
@@ -411,3 +412,32 @@ def run_flags(path: str | Path) -> dict[str, Any]:
         return {"valid": False, "flags": [f"log_{exc.reason}"],
                 "flag_details": {f"log_{exc.reason}": {"error": str(exc)}}, "unavailable": {}}
     return {k: m[k] for k in ("valid", "flags", "flag_details", "unavailable")}
+
+
+def stopped_before_start(path: str | Path) -> dict[str, Any] | None:
+    """The metrics entry of a whole log whose run never took a step, else None.
+
+    A run the pre-flight gate refused, or whose box could not be opened, leaves a complete
+    log with its ``hil.run`` and ``hil.result`` metadata and no ``/loop``: that is a
+    valid log of a run that did nothing, not an unreadable file. The entry has no
+    figures, ``valid: false`` and the flag ``not_run`` with the recorded stop reason.
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            meta = {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+    except (OSError, McapError, ValueError, EOFError, struct_error):
+        return None
+    run, res = meta.get("hil.run"), meta.get("hil.result")
+    if run is None or res is None or res.get("steps") != "0":
+        return None
+    why = f"{res.get('stop_reason')}: {res.get('message', '')}".rstrip(": ")
+    return {"file": str(path), "run_id": run.get("run_id"), "experiment": run.get("experiment"),
+            "controller": run.get("controller"), "kind": run.get("experiment"), "steps": 0,
+            "ts_s": float(run.get("ts_s", "nan")), "stop_reason": res.get("stop_reason"),
+            "truncated": False, "params": {}, "valid": False, "flags": ["not_run"],
+            "flag_details": {"not_run": {"stop_reason": res.get("stop_reason"),
+                                         "message": res.get("message")}},
+            "warnings": [], "unavailable": {"figures": f"the run took no step ({why})"}}
