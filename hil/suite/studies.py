@@ -41,15 +41,15 @@ from hil.design.predict_dt import (
     loop_predictions,
     predict_discrete,
 )
+from hil.design.tracking import triangle_em
 from hil.loop import executive, experiments
 from hil.loop.bench import Bench, load_bench
 from hil.loop.boxconfig import box_config
 from hil.loop.preflight import preflight
 from hil.review.metrics import frequency_response
 from hil.review.report import Reviewed, Table, review
-from hil.review.signals import best_shift
+from hil.review.signals import flat_band_hz
 
-#: the period the link's Ts must divide: the 100 Hz triangle's, s
 #: the common period of the 100 Hz and 250 Hz triangles' sample grids, s
 WHOLE_S = 0.002
 
@@ -96,33 +96,15 @@ def fastest_ts(bench: Bench) -> float:
 # ---------------------------------------------------------------- helpers
 def linear_em(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
               timing: BenchTiming, freq_hz: float = 100.0) -> float | None:
-    """e_m (%) of a triangle tracked by the linear sampled loop, best shift (eqs. 26-28);
-    None when the period is not a whole number of samples or the loop is unstable."""
+    """e_m (%) of a triangle tracked by the linear sampled loop in steady state, best shift
+    (eqs. 26-28, :func:`hil.design.tracking.triangle_em`); None when the period is not a
+    whole number of samples or the loop is unstable."""
     p = 1.0 / (freq_hz * timing.ts_s)
     if abs(p - round(p)) > 1e-6:
         return None
-    cl = closed_loop(plant, g, tau_s, kp, ki, timing)
-    if cl.spectral_radius() >= 1.0:
+    if closed_loop(plant, g, tau_s, kp, ki, timing).spectral_radius() >= 1.0:
         return None
-    n = round(p)
-    ph = (np.arange(12 * n) % n) / n
-    r = np.where(ph < 0.5, 2 * ph, 2 - 2 * ph)
-    y = cl.simulate(r)
-    return best_shift(r[-4 * n:], y[-4 * n:], n).e_m_pct
-
-
-def flat_band_hz(f_hz: np.ndarray, mag_db: np.ndarray, tol_db: float = 1.0) -> float | None:
-    """First frequency where |T| leaves +/- ``tol_db`` of 0 dB (linear in dB between
-    points); None if it never does on the grid."""
-    out = np.flatnonzero(np.abs(mag_db) > tol_db)
-    if out.size == 0:
-        return None
-    j = int(out[0])
-    if j == 0:
-        return float(f_hz[0])
-    lvl = tol_db if mag_db[j] > 0 else -tol_db
-    m1, m2 = mag_db[j - 1], mag_db[j]
-    return float(f_hz[j - 1] + (lvl - m1) * (f_hz[j] - f_hz[j - 1]) / (m2 - m1))
+    return triangle_em(discrete_model(plant, g, tau_s, timing), kp, ki, freq_hz)
 
 
 def predicted_bands(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
