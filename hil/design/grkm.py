@@ -44,8 +44,6 @@ from hil.errors import DesignError
 
 __all__ = [
     "DEFAULT_M",
-    "MAX_H_RHO",
-    "auto_m",
     "balance",
     "check_matrices",
     "exponents",
@@ -61,8 +59,6 @@ _DGEBAL = lapack.get_lapack_funcs("gebal", dtype=np.float64)
 #: error ~1e-7 at m = 20 (6e-9 at m = 40); :func:`hil.design.roots.rightmost_roots` refines it
 #: by Newton to ~1e-15, and one evaluation stays well under 1 ms (benchmarks/bench_dpf.py).
 DEFAULT_M = 20
-#: with the default m, intervals are made short enough that h * |eig| <= this
-MAX_H_RHO = 0.5
 
 
 def check_matrices(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -122,27 +118,6 @@ def _check(A: ArrayLike, B: ArrayLike, tau_s: float, m: int) -> tuple[
         raise ValueError(f"m: expected an even number of intervals >= 2, got {m!r}")
     return a, b
 
-
-def auto_m(tau_s: float, rho: float, m: int = DEFAULT_M) -> int:
-    """The number of intervals to use: ``m``, raised (to an even number) so that
-    ``h |lambda| <= MAX_H_RHO`` for roots of modulus ``rho`` (at most 160).
-
-    Parameters
-    ----------
-    tau_s : float
-        Delay, s.
-    rho : float
-        Modulus scale of the roots of interest, rad/s (e.g. ``max |eig(A + B)|``).
-    m : int
-        Lower bound (even).
-
-    Returns
-    -------
-    int
-    """
-    need = int(min(np.ceil(tau_s * rho / MAX_H_RHO), 160.0))
-    need += need % 2
-    return max(m, need)
 
 
 def balance(A: ArrayLike, B: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -229,7 +229,7 @@ class InputLoopModel(FreqModel):
 
 
 def input_loop_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
-                     n: int = 4000) -> InputLoopModel:
+                     n: int = 4000, zd: Zoh | None = None) -> InputLoopModel:
     """The sampled loop broken at the plant input, on the grid of :func:`discrete_model`.
 
     Parameters
@@ -242,6 +242,8 @@ def input_loop_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
         The bench's timing, as for :func:`discrete_model`.
     n : int
         Grid points up to the Nyquist frequency.
+    zd : Zoh, optional
+        The plant's ZOH discretisation at ``timing.ts_s`` if already computed.
 
     Returns
     -------
@@ -249,8 +251,9 @@ def input_loop_model(plant: Plant, g: float, tau_s: float, timing: BenchTiming,
         Its :meth:`~InputLoopModel.loop` is ``(C - Fd) Gd``; margins by
         :func:`hil.design.locus.loop_margins`.
     """
-    base = discrete_model(plant, g, tau_s, timing, n=n)
-    gd, fd = _plant_and_dpf(plant, g, _taps(g, tau_s, timing), timing, None)
+    zd = zd if zd is not None else zoh(plant, timing.ts_s)
+    base = discrete_model(plant, g, tau_s, timing, n=n, zd=zd)
+    gd, fd = _plant_and_dpf(plant, g, _taps(g, tau_s, timing), timing, zd)
     return InputLoopModel("discrete", gd, base.integ, base.w_grid, ts_s=timing.ts_s,
                           info={**base.info, "broken_at": "plant input"}, dpf=fd)
 
@@ -473,8 +476,9 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     DesignError
         When the DPF taps cannot be built (see :func:`discrete_model`).
     """
-    model = discrete_model(plant, g, tau_s, timing)
-    cl = closed_loop(plant, g, tau_s, kp, ki, timing)
+    zd = zoh(plant, timing.ts_s)           # once, for the three views of the loop
+    model = discrete_model(plant, g, tau_s, timing, zd=zd)
+    cl = closed_loop(plant, g, tau_s, kp, ki, timing, zd=zd)
     rho = cl.spectral_radius()
     stable = rho < 1.0
     m = loop_margins(model, kp, ki)
@@ -485,7 +489,7 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
         "gm_db": m.gm_db,
         "pm_deg": m.pm_deg,
     }
-    mi = loop_margins(input_loop_model(plant, g, tau_s, timing), kp, ki)
+    mi = loop_margins(input_loop_model(plant, g, tau_s, timing, zd=zd), kp, ki)
     out["gm_plant_input_db"] = mi.gm_db
     out["pm_plant_input_deg"] = mi.pm_deg
     steps: StepFigures | None = None

@@ -34,7 +34,7 @@ from hil.design.predict_ct import closed_loop_dde, spectral_abscissa
 from hil.design.predict_dt import BenchTiming, closed_loop, discrete_abscissa, discrete_model
 from hil.design.roots import single_threaded_blas
 from hil.design.tracking import triangle_em
-from hil.design.variants import move_resonance, resonance
+from hil.design.variants import move_resonance, resonance, with_pair
 from hil.errors import DesignError, HilError
 
 #: the parameters a variant can vary, and the nominal value of each
@@ -134,14 +134,7 @@ def scale_damping(plant: Plant, scale: float) -> Plant:
     if not (scale > 0 and math.isfinite(scale)):
         raise DesignError(f"damping scale must be > 0, got {scale!r}")
     res = resonance(plant)
-    poles = plant.poles()
-    rest = np.delete(poles, int(np.argmin(np.abs(poles - res.pole))))
-    rest = np.delete(rest, int(np.argmin(np.abs(rest - np.conj(res.pole)))))
-    wn = abs(res.pole)
-    pair = np.array([1.0, 2 * res.zeta * scale * wn, wn * wn])
-    den = np.real(np.polymul(np.poly(rest), pair)) if rest.size else pair
-    num = np.asarray(plant.num, dtype=float)
-    num = num * (plant.dc_gain() / float(np.polyval(num, 0.0) / np.polyval(den, 0.0)))
+    num, den = with_pair(plant, abs(res.pole), res.zeta * scale)
     return _like(plant, num, den, f"damping ratio x{scale:.6g}")
 
 

@@ -55,7 +55,6 @@ __all__ = [
     "dpf_radius",
     "dpf_rightmost",
     "dpf_root_set",
-    "frequency_scale",
     "newton_refine",
     "rightmost_root_set",
     "rightmost_roots",
@@ -80,8 +79,6 @@ H_RHO = 1.0
 SHIFT_AT = 20.0
 #: finest grid the automatic choice of m goes to
 MAX_M = 256
-#: kept for callers of the former interface: BRANCH_TOL of a Newton run's move
-BRANCH_TOL = 0.5
 
 
 @dataclass(frozen=True)
@@ -217,32 +214,6 @@ def char_derivative(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> N
     return res
 
 
-def frequency_scale(A: ArrayLike, B: ArrayLike, tau_s: float = 0.0) -> float:
-    """The frequency scale ``w0`` of the problem, rad/s.
-
-    Parameters
-    ----------
-    A, B : array_like, shape (n, n)
-        ``x' = A x + B x(t - tau)``.
-    tau_s : float
-        Delay, s; gives the scale ``1 / tau`` when the delay-free poles are all zero.
-
-    Returns
-    -------
-    float
-        The geometric mean of the nonzero magnitudes of ``eig(A)`` and ``eig(A + B)``
-        (for a stage: near its pole magnitudes).
-    """
-    a, b = grkm.check_matrices(A, B)
-    ab, bb = grkm.balance(a, b)
-    ev = np.abs(np.concatenate([np.linalg.eigvals(ab), np.linalg.eigvals(ab + bb)]))
-    big = float(np.max(ev)) if ev.size else 0.0
-    ev = ev[ev > 1e-12 * big] if big > 0 else ev[:0]
-    if ev.size:
-        return float(np.exp(np.mean(np.log(ev))))
-    return 1.0 / tau_s if tau_s > 0 else 1.0
-
-
 def _scaled(a: NDArray[np.float64], b: NDArray[np.float64], tau_s: float) -> tuple[
     NDArray[np.float64], NDArray[np.float64], float, float
 ]:
@@ -375,8 +346,8 @@ def _newton(a: NDArray[np.float64], b: NDArray[np.float64], tau: float,
 
 
 def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
-                  max_iter: int = 40, max_move: float | None = None,
-                  balanced: bool = False) -> tuple[NDArray[np.complex128], NDArray[np.bool_]]:
+                  max_iter: int = 40, max_move: float | None = None
+                  ) -> tuple[NDArray[np.complex128], NDArray[np.bool_]]:
     """Refine approximate roots ``s0`` by Newton's method on ``det(sI - A - B e^{-s tau})``.
 
     Parameters
@@ -392,8 +363,6 @@ def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
     max_move : float or None
         Abandon (as not converged) a run that moves farther than this (rad/s) from its
         start.
-    balanced : bool
-        Ignored (kept for callers): the problem is always frequency-scaled and balanced.
 
     Returns
     -------
@@ -403,7 +372,6 @@ def newton_refine(A: ArrayLike, B: ArrayLike, tau_s: float, s0: ArrayLike, *,
         Whether each run ended on a root: relative backward error (:func:`backward_error`)
         below :data:`RESIDUAL_TOL`.
     """
-    del balanced
     a, b = grkm.check_matrices(A, B)
     ab, bb, t, w0 = _scaled(a, b, float(tau_s))
     z0 = np.atleast_1d(np.asarray(s0, dtype=np.complex128)) / w0

@@ -23,7 +23,6 @@ __all__ = [
     "cheb_diff",
     "generator_matrix",
     "reference_roots",
-    "scalar_residual",
 ]
 
 
@@ -156,41 +155,6 @@ def channel_generator_matrix(A: ArrayLike, B: ArrayLike, tau_s: float,
         M[rows, :n] = D[j, 0] * Vt                   # w(0) = V^T x
         M[rows, n:] = np.kron(D[j, 1:], np.eye(r))
     return M
-
-
-def scalar_residual(A: ArrayLike, B: ArrayLike, tau_s: float, s: ArrayLike) -> NDArray[
-    np.float64
-]:
-    """``sigma_min(sI - A - B e^{-s tau})`` relative to ``|s| + ||A|| + ||B|| |e^{-s tau}|``.
-
-    Evaluated after one diagonal balancing; near machine precision at a true root.
-
-    Parameters
-    ----------
-    A, B : array_like, shape (n, n)
-        ``x' = A x + B x(t - tau)``.
-    tau_s : float
-        Delay, s.
-    s : array_like of complex
-        Points, rad/s.
-
-    Returns
-    -------
-    ndarray of float
-    """
-    a = np.atleast_2d(np.asarray(A, dtype=float))
-    b = np.atleast_2d(np.asarray(B, dtype=float))
-    d = _scaling(a, b)
-    a = a * d[None, :] / d[:, None]
-    b = b * d[None, :] / d[:, None]
-    z = np.atleast_1d(np.asarray(s, dtype=np.complex128))
-    n = a.shape[0]
-    e = np.exp(-z * tau_s)
-    M = z[:, None, None] * np.eye(n) - a - b * e[:, None, None]
-    sv = np.linalg.svd(M, compute_uv=False)[:, -1]
-    size = np.abs(z) + np.linalg.norm(a, 2) + np.linalg.norm(b, 2) * np.abs(e)
-    out: NDArray[np.float64] = sv / size
-    return out
 
 
 def reference_roots(A: ArrayLike, B: ArrayLike, tau_s: float, count: int = 1,

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from hil import paper_values
 from hil.design.locus import bandwidth, continuous_model, peak_db
@@ -117,6 +117,49 @@ def resonance(plant: Plant) -> Resonance:
 KEEPS = ("damping_coefficient", "damping_ratio")
 
 
+def with_pair(plant: Plant, wn: float, zeta: float, gain: float = 1.0
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(num, den)`` of ``plant`` with its resonance pair replaced by ``(wn, zeta)``.
+
+    Exactly one conjugate pair (the one closest to :func:`resonance`'s pole) is removed
+    and ``s^2 + 2 zeta wn s + wn^2`` put in its place; zeros and other poles are kept and
+    ``num`` is rescaled so that ``G(0)`` becomes ``gain`` times the plant's.
+
+    Parameters
+    ----------
+    plant : Plant
+        A plant with a complex pole pair.
+    wn : float
+        New natural frequency, rad/s.
+    zeta : float
+        New damping ratio.
+    gain : float
+        New / old static gain.
+
+    Returns
+    -------
+    num, den : ndarray
+
+    Raises
+    ------
+    DesignError
+        When the plant has ``G(0) = 0`` (the static gain cannot be kept).
+    """
+    res = resonance(plant)
+    poles = plant.poles()
+    j_up = int(np.argmin(np.abs(poles - res.pole)))
+    rest = np.delete(poles, j_up)
+    j_dn = int(np.argmin(np.abs(rest - np.conj(res.pole))))
+    rest = np.delete(rest, j_dn)
+    pair = np.array([1.0, 2 * zeta * wn, wn * wn])
+    den = np.real(np.polymul(np.poly(rest), pair)) if rest.size else pair
+    num = np.asarray(plant.num, dtype=float)
+    g0_new = float(np.polyval(num, 0.0) / np.polyval(den, 0.0))
+    if g0_new == 0.0:
+        raise DesignError("plant has G(0) = 0; cannot keep the static gain")
+    return num * (gain * plant.dc_gain() / g0_new), np.asarray(den, dtype=float)
+
+
 def move_resonance(plant: Plant, scale: float, name: str | None = None,
                    keep: str = "damping_coefficient", gain: float = 1.0) -> Plant:
     """Scale the resonance's natural frequency by ``scale``, keeping G(0) (times ``gain``).
@@ -153,22 +196,9 @@ def move_resonance(plant: Plant, scale: float, name: str | None = None,
     if keep not in KEEPS:
         raise DesignError(f"keep: expected one of {', '.join(KEEPS)}, got {keep!r}")
     res = resonance(plant)
-    poles = plant.poles()
-    # remove exactly one conjugate pair (closest to res.pole) and put the moved one back
-    j_up = int(np.argmin(np.abs(poles - res.pole)))
-    rest = np.delete(poles, j_up)
-    j_dn = int(np.argmin(np.abs(rest - np.conj(res.pole))))
-    rest = np.delete(rest, j_dn)
     wn = abs(res.pole) * scale
     zeta = res.zeta * scale if keep == "damping_coefficient" else res.zeta
-    pair = np.array([1.0, 2 * zeta * wn, wn * wn])
-    den = np.real(np.polymul(np.poly(rest), pair)) if rest.size else pair
-    num = np.asarray(plant.num, dtype=float)
-    g0_old = plant.dc_gain()
-    g0_new = float(np.polyval(num, 0.0) / np.polyval(den, 0.0))
-    if g0_new == 0.0:
-        raise DesignError("plant has G(0) = 0; cannot keep the static gain")
-    num = num * (gain * g0_old / g0_new)
+    num, den = with_pair(plant, wn, zeta, gain)
     meta = dict(plant.meta)
     meta["variant_of"] = plant.name
     how = (f"zeta {res.zeta:.4f} -> {zeta:.4f} (added mass: damping coefficient kept)"
