@@ -12,6 +12,7 @@ import pytest
 from hil import paper_values
 from hil.cli import main
 from hil.design import load_plant
+from hil.design.designfile import load_design
 from hil.design.predict_dt import BenchTiming
 from hil.design.robust import (
     RobustCommon,
@@ -161,3 +162,18 @@ def test_predicted_em_and_flat_band_agree_with_independent_methods(seed: int) ->
         db = 20 * np.log10(np.abs(model.closed(c.kp, c.ki, w)))
         first = w[np.flatnonzero(np.abs(db) > 1.0)[0]] / (2 * np.pi)
         assert flat_band_hz(model, c.kp, c.ki) == pytest.approx(first, rel=1e-3)
+
+
+def test_robust_without_bench_scores_the_loop_the_design_was_predicted_on(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """No --bench: the timing is the design file's predictions.bench, computation delay
+    included (designs/paper-pi-dpf.yaml was predicted with none: e_m 2.23 %, design.md;
+    with one sample it would be 1.83 %)."""
+    d = load_design(DESIGN)
+    bench = d.sections["predictions"]["bench"]
+    assert bench["compute_delay_samples"] == 0
+    argv = ["design", "robust", "--design", str(DESIGN), "--vary", "gain_scale=1:1",
+            "--grid", "1", "--workers", "0", "--json"]
+    assert main(argv) == 0
+    em = json.loads(capsys.readouterr().out)["summary"]["worst"]["e_m_100hz_pct"]["value"]
+    assert em == pytest.approx(2.23, abs=0.01)

@@ -132,7 +132,8 @@ def _timing(design: Any, bench: Any) -> Any:
     if not (isinstance(ts, int | float) and ts > 0):
         raise DesignError(f"{design.source}: no predictions.bench.ts_s; pass --bench FILE")
     return BenchTiming(ts_s=float(ts), interp_order=int(b.get("dpf_interp_order", 1)),
-                       link_delay_samples=int(b.get("link_delay_samples", 0)))
+                       link_delay_samples=int(b.get("link_delay_samples", 0)),
+                       compute_delay_samples=int(b.get("compute_delay_samples", 1)))
 
 
 def cmd_robust(args: argparse.Namespace) -> int:
@@ -155,7 +156,8 @@ def cmd_robust(args: argparse.Namespace) -> int:
         "vary": {k: list(v) for k, v in vary.items()}, "samples": args.samples,
         "grid": args.grid, "emulate": bool(args.emulate),
         "timing": {"ts_s": common.timing.ts_s, "interp_order": common.timing.interp_order,
-                   "link_delay_samples": common.timing.link_delay_samples}}
+                   "link_delay_samples": common.timing.link_delay_samples,
+                   "compute_delay_samples": common.timing.compute_delay_samples}}
     if args.emulate:
         from hil.studies import emulated
 
