@@ -183,12 +183,13 @@ class Recorder:
         self.writer_priority = int(writer_priority)
         self.writer_priority_error = ""   #: why the writer priority was refused, if it was
         self.backlog_max = 0           #: most batches ever waiting on the loop side
-        self.messages = 0              #: messages handed to the writer
         self._loop: list[bytes] = []
         self._timing: list[bytes] = []
-        # the first /timing chunk is half as long: its chunks are then written half a chunk
-        # away from /loop's, not in the same step (a real-time step's slack holds one)
-        self._timing_limit = max(self.chunk_steps // 2, 1)
+        # chunks end at fixed steps, whatever else flushes (an event): /loop's after step
+        # c-1 of every c, /timing's half a chunk away, so that a real-time step's slack
+        # holds one chunk write
+        self._loop_phase = self.chunk_steps - 1
+        self._timing_phase = (self.chunk_steps // 2 - 1) % self.chunk_steps
         self._can: list[bytes] = []
         self.can_frames = can_frames
         self._can_seq = 0
@@ -292,7 +293,7 @@ class Recorder:
         buf.append(_LOOP_REC.pack(5, _LOOP_LEN, LOOP_CH, k & 0xFFFFFFFF, lt, lt,
                                   _CDR, k, t, r, y, e, u_pi, u_dpf, u, r_um, y_um, flags,
                                   box_status))
-        if len(buf) >= self.chunk_steps:
+        if k % self.chunk_steps == self._loop_phase or len(buf) >= self.chunk_steps:
             self._flush_loop()
 
     def timing(self, k: int, t_start_ns: int, compute_ns: int, lateness_ns: int,
@@ -302,9 +303,8 @@ class Recorder:
         buf = self._timing
         buf.append(_TIMING_REC.pack(5, _TIMING_LEN, TIMING_CH, k & 0xFFFFFFFF, lt,
                                     lt, _CDR, k, t_start_ns, compute_ns, lateness_ns, overruns))
-        if len(buf) >= self._timing_limit:
+        if k % self.chunk_steps == self._timing_phase or len(buf) >= self.chunk_steps:
             self._flush_timing()
-            self._timing_limit = self.chunk_steps
 
     def can_frame(self, t_ns: int, can_id: int, flags: int, data: bytes) -> None:
         """One ``/can`` message (a :data:`drivers.tap.FrameSink`); needs ``can_frames``."""
@@ -371,7 +371,6 @@ class Recorder:
         for i in range(0, n, self.chunk_steps):
             part = rows[i: i + self.chunk_steps]
             self._submit(("chunk", channel, [part.tobytes()], dtype.itemsize))
-            self.messages += part.shape[0] - 1
 
     # ------------------------------------------------------------ rare records
     def event(self, level: int, message: str, k: int | None = None,
@@ -410,10 +409,6 @@ class Recorder:
             self._submit(("chunk", CAN_CH, batch, _CAN_REC.size))
 
     def _submit(self, item: tuple[Any, ...] | None) -> None:
-        if item is not None and item[0] == "chunk":
-            recs, size = item[2], item[3]
-            # fixed-size records may come as one buffer (stage_block): count records
-            self.messages += (sum(map(len, recs)) // size) if size else len(recs)
         if not self.threaded:
             # as in the writer thread: a failed write is reported by close(), the loop
             # (and its stop ramp) goes on

@@ -68,8 +68,9 @@ from hil.loop.experiments import BLOCK_STEPS, Experiment
 from hil.loop.preflight import Preflight, preflight
 from hil.loop.safety import MESSAGES, Limiter, SampleGuard, StopReason
 
-#: heartbeat checked at most every this many steps (100 ms at 20 kHz; off the chunk
-#: boundary), more often when the heartbeat timeout is shorter (see :func:`health_every`)
+#: heartbeat checked at most every this many steps (100 ms at 20 kHz), more often when the
+#: heartbeat timeout is shorter (see :func:`health_every`); in real time a quarter chunk
+#: off the log's chunk writes
 HEALTH_EVERY = 2000
 #: lockstep log chunks, messages per channel: what a SIGKILL may lose at most
 LOCKSTEP_CHUNK_STEPS = 1000
@@ -389,6 +390,8 @@ def _loop(box: Any, bench: Bench, ctrl: Controller, blocks: Iterator[Any], n: in
     timeout = bcfg.timeout_s
     every = health_every(bcfg.heartbeat_timeout_s, ts)
     phase = every // 2
+    if realtime:     # not in the step that writes /loop's chunk (lockstep keeps its steps)
+        phase = (phase + bench.realtime.chunk_steps // 4) % every
     # /stage in small pieces: in real time each is written in one step's slack, away
     # from the /loop (phase 0) and /timing (phase 1/2) chunk writes
     truth_every = bench.realtime.chunk_steps if realtime else every
