@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.compute.engine import Batch
+from hil.compute.engine import Batch, batches
 from hil.design.locus import FreqModel, bandwidth, flat_band, loop_margins, peak_db
 from hil.design.plant import Plant
 from hil.design.predict_ct import closed_loop_dde, spectral_abscissa
@@ -256,11 +256,8 @@ def robust_batch(common: RobustCommon, items: Sequence[tuple[int, dict[str, floa
 def tasks(variants: Sequence[Mapping[str, float]], per_batch: int = VARIANTS_PER_BATCH
           ) -> list[Batch]:
     """The variants cut into batches (items: ``(variant index, params)``)."""
-    out = []
-    for b, s in enumerate(range(0, len(variants), per_batch)):
-        chunk = [(i, dict(variants[i])) for i in range(s, min(s + per_batch, len(variants)))]
-        out.append(Batch(b, chunk, len(chunk)))
-    return out
+    return [Batch(b, [(i, dict(variants[i])) for i in range(s, e)], e - s)
+            for b, s, e in batches(len(variants), per_batch)]
 
 
 def summary(rows: Sequence[Mapping[str, Any]], varied: Sequence[str]) -> dict[str, Any]:

@@ -571,9 +571,8 @@ def check_k(k: np.ndarray) -> tuple[list[KIssue], dict[str, int], np.ndarray]:
     if bad.size == 0:
         return [], {}, none
     d = k[bad + 1].astype(np.int64) - k[bad].astype(np.int64)
-    db = d
-    counts = {"gap": int(np.count_nonzero(db > 1)), "repeat": int(np.count_nonzero(db == 0)),
-              "reversal": int(np.count_nonzero(db < 0))}
+    counts = {"gap": int(np.count_nonzero(d > 1)), "repeat": int(np.count_nonzero(d == 0)),
+              "reversal": int(np.count_nonzero(d < 0))}
     issues = []
     for j, i in enumerate(bad[:MAX_K_ISSUES].tolist()):
         dd = int(d[j])

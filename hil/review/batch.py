@@ -17,7 +17,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from hil.compute.engine import Batch
+from hil.compute.engine import Batch, batches
 from hil.compute.store import rows_to_columns
 from hil.errors import LogError
 from hil.log.reader import read_run
@@ -85,8 +85,8 @@ def review_batch(common: None, items: Sequence[str]) -> dict[str, Any]:
 
 def tasks(files: Sequence[Path], per_batch: int = FILES_PER_BATCH) -> list[Batch]:
     """The files cut into batches."""
-    return [Batch(b, [str(f) for f in files[s:s + per_batch]], len(files[s:s + per_batch]))
-            for b, s in enumerate(range(0, len(files), per_batch))]
+    return [Batch(i, [str(f) for f in files[s:e]], e - s)
+            for i, s, e in batches(len(files), per_batch)]
 
 
 def summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

@@ -19,6 +19,7 @@ Every emulated figure comes from a run's log (reviewed like the suite's runs).
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 from collections.abc import Callable
@@ -46,7 +47,6 @@ from hil.loop import executive, experiments
 from hil.loop.bench import Bench, load_bench
 from hil.loop.boxconfig import box_config
 from hil.loop.preflight import preflight
-from hil.review.metrics import frequency_response
 from hil.review.report import Reviewed, Table, review
 from hil.review.signals import flat_band_hz
 
@@ -120,12 +120,11 @@ def predicted_bands(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
 
 
 def measured_bands(rv: Reviewed) -> dict[str, Any]:
-    """-3 dB and +/-1 dB bandwidths (Hz) of a noise run, from its log."""
-    fr = frequency_response(rv.run)
-    lo, hi = fr.band_hz
-    sel = (fr.f_hz >= lo) & (fr.f_hz <= hi) & (fr.f_hz > 0)
-    mag = 20 * np.log10(np.maximum(np.abs(fr.h[sel]), 1e-300) / fr.ref_gain)
-    return {"bandwidth_hz": fr.bandwidth_hz, "flat_1db_hz": flat_band_hz(fr.f_hz[sel], mag)}
+    """-3 dB and +/-1 dB bandwidths (Hz) of a noise run, from its reviewed metrics."""
+    fr = rv.m.get("frequency_response")
+    if fr is None:                     # the run gives no bandwidth (its metrics say why)
+        return {}
+    return {"bandwidth_hz": fr["bandwidth_hz"], "flat_1db_hz": fr["flat_band_1db_hz"]}
 
 
 def _gains(d: Design) -> tuple[float, float, float, float]:
@@ -199,7 +198,7 @@ def delay_study(bench: Bench, designs: dict[str, Design], main: dict[str, Any], 
                 emu[other][f"{ctl} e_m_100hz_pct"] = rv.m["tracking"]["e_m_pct"]
     pred: dict[int, dict[str, float | None]] = {}
     for c in (0, 1):
-        t = BenchTiming(bench.ts_s, bench.dpf_interp_order, bench.timing().link_delay_samples, c)
+        t = dataclasses.replace(bench.timing(), compute_delay_samples=c)
         pred[c] = {}
         for ctl in ("pi", "pi+dpf"):
             d = designs[ctl]
