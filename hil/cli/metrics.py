@@ -8,9 +8,8 @@ from typing import Any
 
 from hil.cli.output import print_json
 from hil.errors import LogError
-from hil.log.reader import read_run
 from hil.review.flags import NOISE_FACTOR
-from hil.review.metrics import LOOP_COLUMNS, TIMING_COLUMNS, run_metrics, stopped_before_start
+from hil.review.metrics import metrics_of
 from hil.review.report import skip_reason
 
 
@@ -92,14 +91,9 @@ def run(args: argparse.Namespace) -> int:
     results, skipped = [], []
     for f in args.files:
         try:
-            results.append(run_metrics(read_run(f, columns=LOOP_COLUMNS,
-                                                timing_columns=TIMING_COLUMNS)))
+            results.append(metrics_of(f))
         except LogError as exc:
-            nothing = stopped_before_start(f) if exc.reason == "empty" else None
-            if nothing is not None:       # a whole log of a run that took no step
-                results.append(nothing)
-            else:
-                skipped.append({"file": str(f), "reason": skip_reason(exc), "error": str(exc)})
+            skipped.append({"file": str(f), "reason": skip_reason(exc), "error": str(exc)})
     if not results:
         raise LogError(skipped[0]["error"] + (f" (and {len(skipped) - 1} more file(s) not "
                                               "read)" if len(skipped) > 1 else ""))

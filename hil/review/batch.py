@@ -20,8 +20,7 @@ from typing import Any
 from hil.compute.engine import Batch, batches
 from hil.compute.store import rows_to_columns
 from hil.errors import LogError
-from hil.log.reader import read_run
-from hil.review.metrics import run_metrics
+from hil.review.metrics import metrics_of
 
 #: files per task (~50-200 ms each)
 FILES_PER_BATCH = 4
@@ -60,7 +59,7 @@ def metrics_row(path: Path) -> dict[str, Any]:
     """One run's row (see the module notes)."""
     row: dict[str, Any] = {"file": str(path)}
     try:
-        m = run_metrics(read_run(path))
+        m = metrics_of(path)
     except Exception as exc:  # any failure of one file is that file's row, never the batch's
         row["error"] = f"{type(exc).__name__}: {exc}"
         return row

@@ -403,11 +403,24 @@ def run_metrics(run: Run) -> dict[str, Any]:
     return out
 
 
+def metrics_of(path: str | Path) -> dict[str, Any]:
+    """:func:`run_metrics` of one log, read with the columns the metrics use; a whole log of
+    a run that took no step gives its :func:`stopped_before_start` entry. LogError when
+    the file cannot be read."""
+    try:
+        return run_metrics(read_run(path, columns=LOOP_COLUMNS, timing_columns=TIMING_COLUMNS))
+    except LogError as exc:
+        nothing = stopped_before_start(path) if exc.reason == "empty" else None
+        if nothing is None:
+            raise
+        return nothing
+
+
 def run_flags(path: str | Path) -> dict[str, Any]:
     """``valid``, ``flags``, ``flag_details`` and ``unavailable`` of one log (what
     ``hil run --json`` adds to its summary); a log that cannot be read is not valid."""
     try:
-        m = run_metrics(read_run(path, columns=LOOP_COLUMNS, timing_columns=TIMING_COLUMNS))
+        m = metrics_of(path)
     except LogError as exc:
         return {"valid": False, "flags": [f"log_{exc.reason}"],
                 "flag_details": {f"log_{exc.reason}": {"error": str(exc)}}, "unavailable": {}}
