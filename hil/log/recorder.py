@@ -185,11 +185,9 @@ class Recorder:
         self.backlog_max = 0           #: most batches ever waiting on the loop side
         self._loop: list[bytes] = []
         self._timing: list[bytes] = []
-        # chunks end at fixed steps, whatever else flushes (an event): /loop's after step
-        # c-1 of every c, /timing's half a chunk away, so that a real-time step's slack
-        # holds one chunk write
-        self._loop_phase = self.chunk_steps - 1
-        self._timing_phase = (self.chunk_steps // 2 - 1) % self.chunk_steps
+        # the first /timing chunk is half as long: its chunks are then written half a chunk
+        # away from /loop's, not in the same step (a real-time step's slack holds one)
+        self._timing_limit = max(self.chunk_steps // 2, 1)
         self._can: list[bytes] = []
         self.can_frames = can_frames
         self._can_seq = 0
@@ -293,7 +291,7 @@ class Recorder:
         buf.append(_LOOP_REC.pack(5, _LOOP_LEN, LOOP_CH, k & 0xFFFFFFFF, lt, lt,
                                   _CDR, k, t, r, y, e, u_pi, u_dpf, u, r_um, y_um, flags,
                                   box_status))
-        if k % self.chunk_steps == self._loop_phase or len(buf) >= self.chunk_steps:
+        if len(buf) >= self.chunk_steps:
             self._flush_loop()
 
     def timing(self, k: int, t_start_ns: int, compute_ns: int, lateness_ns: int,
@@ -303,8 +301,9 @@ class Recorder:
         buf = self._timing
         buf.append(_TIMING_REC.pack(5, _TIMING_LEN, TIMING_CH, k & 0xFFFFFFFF, lt,
                                     lt, _CDR, k, t_start_ns, compute_ns, lateness_ns, overruns))
-        if k % self.chunk_steps == self._timing_phase or len(buf) >= self.chunk_steps:
+        if len(buf) >= self._timing_limit:
             self._flush_timing()
+            self._timing_limit = self.chunk_steps
 
     def can_frame(self, t_ns: int, can_id: int, flags: int, data: bytes) -> None:
         """One ``/can`` message (a :data:`drivers.tap.FrameSink`); needs ``can_frames``."""
