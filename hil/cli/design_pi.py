@@ -212,7 +212,8 @@ def cmd_joint(args: argparse.Namespace) -> int:
     spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db)
     if args.quick:
         spec = JointSpec(gm_db=args.gm_db, pm_deg=args.pm_deg, peak_db=args.peak_db,
-                         popsize=6, maxiter=12, local_evals=60, freq_points=300)
+                         popsize=6, maxiter=12, local_evals=60, freq_points=300,
+                         sample_per_dim=64, starts_per_dim=1)
     progress = sys.stderr if args.progress else default_progress()
     res = joint_design([design.plant, loaded], timing, spec, paper=PAPER_GAINS,
                        progress=progress)

@@ -33,6 +33,7 @@ from typing import Any, TextIO
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import differential_evolution, minimize
+from scipy.stats import qmc
 
 from hil.design.plant import Plant
 from hil.design.predict_ct import predict_continuous
@@ -80,11 +81,25 @@ class JointSpec:
     maxiter : int
         Differential evolution's generations.
     local_evals : int
-        Nelder-Mead evaluations after it.
+        Nelder-Mead evaluations per local search (twice that for the final one).
     freq_points : int
         Log grid points up to Nyquist for margins and peak during the search.
     seed : int
-        Seed of the evolution (the design is reproducible).
+        Seed of the evolution and of the Sobol sample (the design is reproducible).
+    sample_per_dim : int
+        Sobol points per searched parameter from which the local searches start.
+    starts_per_dim : int
+        Local searches per searched parameter, from the sample's best points that are
+        more than ``separation`` (fraction of the box, every axis) apart, besides the one
+        from the evolution's point. Differential evolution alone lands in a worse basin
+        at 7 of 12 seeds on the paper's stages (ratio 0.60-0.66 against 0.571).
+    separation : float
+        Least distance between two starts, as a fraction of the box (max over axes).
+    simplex : float
+        Size of Nelder-Mead's first simplex, fraction of the box.
+    penalty_weight : float
+        Weight of the exact penalty: ratio units per (3 dB of GM, 20 deg of PM, 2 dB of
+        peak) missed.
     """
 
     gm_db: float = 6.0
@@ -99,6 +114,11 @@ class JointSpec:
     local_evals: int = 120
     freq_points: int = 400
     seed: int = 10
+    sample_per_dim: int = 256
+    starts_per_dim: int = 3
+    separation: float = 0.15
+    simplex: float = 0.05
+    penalty_weight: float = 3.0
 
 
 @dataclass
@@ -238,26 +258,82 @@ def _penalty(gm: float, pm: float, peak: float, sp: JointSpec) -> float:
             + max(0.0, peak - sp.peak_db) / 2.0)
 
 
-def _search(score: Callable[[NDArray[np.float64]], float], bounds: list[tuple[float, float]],
-            sp: JointSpec, progress: TextIO | None, label: str) -> NDArray[np.float64]:
+def _simplex(x0: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64],
+             frac: float) -> NDArray[np.float64]:
+    """Nelder-Mead's first simplex about ``x0``: steps of ``frac`` of the box, inward."""
+    n = x0.size
+    sim = np.repeat(x0[None, :], n + 1, axis=0)
+    for i in range(n):
+        step = frac * (hi[i] - lo[i])
+        sim[i + 1, i] += step if x0[i] + step <= hi[i] else -step
+    return sim
+
+
+Scored = Callable[[NDArray[np.float64]], tuple[float, bool]]
+
+
+def _search(score: Scored, bounds: list[tuple[float, float]], sp: JointSpec,
+            progress: TextIO | None, label: str) -> tuple[NDArray[np.float64], bool]:
+    """The best point of ``score`` (value, feasible) in ``bounds`` and whether it is
+    feasible: differential evolution, then Nelder-Mead from its point and from the best
+    distinct points of a Sobol sample, then a restarted simplex about the winner. The
+    value is the ratio plus an exact (L1) penalty, continuous across a constraint's edge
+    so that a simplex can slide along it; the point returned is the best *feasible*
+    point met anywhere in the search (None met: the best point, infeasible)."""
+    lo = np.array([b[0] for b in bounds])
+    hi = np.array([b[1] for b in bounds])
+    dim = len(bounds)
+    found: dict[str, Any] = {"x": None, "f": np.inf}
+
+    def f(v: NDArray[np.float64]) -> float:
+        x = np.clip(np.asarray(v, dtype=float), lo, hi)
+        val, ok = score(x)
+        if ok and val < found["f"]:
+            found["x"], found["f"] = x.copy(), val
+        return val
+
+    def say(msg: str) -> None:
+        if progress is not None:
+            print(f"hil design joint: {label}: {msg}", file=progress, flush=True)
+
     gen = [0]
 
     def cb(*_: Any, **__: Any) -> bool:
         gen[0] += 1
-        if progress is not None and gen[0] % 5 == 0:
-            print(f"hil design joint: {label}: generation {gen[0]}/{sp.maxiter}",
-                  file=progress, flush=True)
+        if gen[0] % 10 == 0:
+            say(f"evolution, generation {gen[0]}/{sp.maxiter}")
         return False
 
-    de = differential_evolution(score, bounds, popsize=sp.popsize, maxiter=sp.maxiter,
+    def local(x0: NDArray[np.float64], evals: int, frac: float) -> tuple[NDArray[np.float64],
+                                                                          float]:
+        loc = minimize(f, x0, method="Nelder-Mead",
+                       options={"maxfev": evals, "xatol": 1e-4, "fatol": 1e-5,
+                                "initial_simplex": _simplex(x0, lo, hi, frac)})
+        return np.clip(loc.x, lo, hi), float(loc.fun)
+
+    de = differential_evolution(f, bounds, popsize=sp.popsize, maxiter=sp.maxiter,
                                 seed=sp.seed, polish=False, tol=1e-4, init="sobol",
                                 callback=cb, updating="deferred")
-    lo = np.array([b[0] for b in bounds])
-    hi = np.array([b[1] for b in bounds])
-    loc = minimize(lambda v: score(np.clip(v, lo, hi)), de.x, method="Nelder-Mead",
-                   options={"maxfev": sp.local_evals, "xatol": 1e-4, "fatol": 1e-5})
-    best = np.clip(loc.x, lo, hi) if loc.fun < de.fun else de.x
-    return np.asarray(best, dtype=float)
+    best, best_f = np.asarray(de.x, dtype=float), float(de.fun)
+    smp = qmc.Sobol(d=dim, scramble=True, seed=sp.seed).random(sp.sample_per_dim * dim)
+    xs = lo + smp * (hi - lo)
+    fs = np.array([f(x) for x in xs])
+    starts: list[NDArray[np.float64]] = [best]
+    for i in np.argsort(fs):
+        if len(starts) > sp.starts_per_dim * dim:
+            break
+        if all(np.max(np.abs((xs[i] - x) / (hi - lo))) > sp.separation for x in starts):
+            starts.append(xs[i])
+    for k, x0 in enumerate(starts):
+        x, fx = local(x0, sp.local_evals, sp.simplex)
+        say(f"local search {k + 1}/{len(starts)}: objective {fx:.4f}")
+        if fx < best_f:
+            best, best_f = x, fx
+    x, fx = local(best, 2 * sp.local_evals, sp.simplex / 5)
+    say(f"final simplex: objective {fx:.4f}")
+    if found["x"] is not None:
+        return np.asarray(found["x"], dtype=float), True
+    return (x if fx < best_f else best), False
 
 
 def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | None = None,
@@ -313,7 +389,8 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
             cache[key] = [lp.outer(g, tau_s) for lp in loops]
         return cache[key]
 
-    def objective(g: float, tau_s: float, kp: float, ki: float) -> float:
+    def objective(g: float, tau_s: float, kp: float, ki: float) -> tuple[float, bool]:
+        """(worst ratio + exact penalty, feasible); an unstable sampled loop adds 20."""
         evals[0] += 1
         worst, pen = 0.0, 0.0
         for lp, (pw, iw), be in zip(loops, responses(g, tau_s), base_em, strict=True):
@@ -321,24 +398,23 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
             pen += _penalty(gm, pm, peak, sp)
             worst = max(worst, *(e / b for e, b in zip(ems, be, strict=True)))
         if pen > 0:
-            return 10.0 + pen + worst
+            return worst + sp.penalty_weight * pen, False
         if not all(lp.stable(g, tau_s, kp, ki) for lp in loops):
-            return 20.0 + worst
-        return worst
+            return 20.0 + worst, False
+        return worst, True
 
     g_lo, g_hi = sp.g_range
     if not 0 <= g_lo < g_hi:
         raise DesignError(f"joint design: g range must satisfy 0 <= lo < hi, got {sp.g_range}")
     kb = (float(np.log(sp.ki_range[0])), float(np.log(sp.ki_range[1])))
-    x = _search(lambda v: objective(float(v[0]), float(v[1]) * ts, float(v[2]),
-                                    float(np.exp(v[3]))),
-                [sp.g_range, sp.tau_samples, sp.kp_range, kb], sp, progress, "PI+DPF")
+    x, ok = _search(lambda v: objective(float(v[0]), float(v[1]) * ts, float(v[2]),
+                                            float(np.exp(v[3]))),
+                    [sp.g_range, sp.tau_samples, sp.kp_range, kb], sp, progress, "PI+DPF")
     g, tau_s, kp, ki = float(x[0]), float(x[1]) * ts, float(x[2]), float(np.exp(x[3]))
-    xp = _search(lambda v: objective(0.0, 0.0, float(v[0]), float(np.exp(v[1]))),
-                 [sp.kp_range, kb], sp, progress, "PI alone")
+    xp, pi_ok = _search(lambda v: objective(0.0, 0.0, float(v[0]), float(np.exp(v[1]))),
+                        [sp.kp_range, kb], sp, progress, "PI alone")
     pkp, pki = float(xp[0]), float(np.exp(xp[1]))
-    best = objective(g, tau_s, kp, ki)
-    if best >= 10.0:
+    if not ok:
         raise DesignError("joint design: no (g, tau, kp, ki) in the search box meets the "
                           f"GM >= {sp.gm_db} dB, PM >= {sp.pm_deg} deg (outer loop and plant "
                           f"input), peak <= {sp.peak_db} dB "
@@ -347,7 +423,7 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
     pi_per = _confirm(plants, timing, 0.0, 0.0, pkp, pki, ref, sp)
     pi_ratio = max(max(pp["ratio"].values()) for pp in pi_per)
     pi_alone = {"kp": pkp, "ki": pki, "ratio": pi_ratio,
-                "feasible": objective(0.0, 0.0, pkp, pki) < 10.0,
+                "feasible": pi_ok,
                 "per_plant": [{k: pp[k] for k in ("plant", "e_m_pct", "ratio")}
                               | {"bandwidth_hz": pp["discrete"]["bandwidth_hz"],
                                  "flat_band_hz": pp["discrete"]["flat_band_hz"],

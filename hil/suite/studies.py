@@ -291,7 +291,8 @@ def link_design(key: str, bench: Bench, design_dir: Path, loaded: Plant, logs: P
             return d, str(p)
     plant = load_plant(Path(str(bench.emulator["plant"])) if bench.emulator else
                        design_dir / "stage-paper.yaml")
-    spec = (JointSpec(popsize=4, maxiter=6, local_evals=30, freq_points=300) if quick
+    spec = (JointSpec(popsize=4, maxiter=6, local_evals=30, freq_points=300,
+                      sample_per_dim=32, starts_per_dim=1) if quick
             else JointSpec())
     progress(f"  joint design for {key} at Ts = {t.ts_s * 1e6:.2f} us "
              f"({'quick' if quick else 'full'} search)")
