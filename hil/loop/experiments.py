@@ -40,8 +40,12 @@ EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "bandwidth": ("noise", {"duration_s": 2.0, "band_hz": [1.0, 5000.0], "rms_um": 0.2,
                             "seed": 1}),
     "step": ("step", {"duration_s": 0.025, "step_um": 1.5, "pre_s": 0.002}),
+    # 10 settling periods: the stage's hysteresis forgets where it started over cycles,
+    # not seconds (the emulator's Bouc-Wen: by about a third per 10 um cycle, so 2 % is
+    # left after 10); the metrics flag a run whose measured periods still drift
+    # (``not_settled``)
     "triangle": ("triangle", {"freq_hz": 10.0, "pp_um": 10.0, "cycles": 2,
-                              "settle_cycles": 1}),
+                              "settle_cycles": 10}),
     "hysteresis": ("triangle", {"freq_hz": 100.0, "pp_um": 40.0, "offset_um": 25.0,
                                 "cycles": 5, "settle_cycles": 2}),
     "sine": ("sine", {"duration_s": 0.1, "freq_hz": 100.0, "amp_um": 2.0}),

@@ -11,7 +11,10 @@ under ``flag_details``:
 * ``saturated``: the DAC sat at a limit in more than 0.1 % of the window's steps;
 * ``samples_missing``: steps of the window had no sample (last output held);
 * ``k_not_consecutive``: ``/loop``'s ``k`` has gaps, repeats or reversals;
-* ``noise_floor``: a figure within 3x of what the sensor noise alone gives.
+* ``noise_floor``: a figure within 3x of what the sensor noise alone gives;
+* ``not_settled``: a periodic run's e_m differs between its first and last measured
+  periods by more than 5 % (and more than 3x what sensor noise gives in one period):
+  the run was not in its periodic steady state, where the paper's e_m is taken.
 
 The sensor noise is the bench's (``emulator.noise``) and the ADC's quantisation
 (``box.adc``) as recorded in ``hil.run.bench``; when the bench names neither, the
@@ -34,6 +37,9 @@ from hil.log.schema import LoopFlags
 SATURATED_SHARE = 1e-3
 #: a figure below this many times its noise-alone value is flagged ``noise_floor``
 NOISE_FACTOR = 3.0
+#: change of e_m between the first and last measured periods above which a run is
+#: ``not_settled`` (share of the larger)
+SETTLED_SHARE = 0.05
 #: samples of y the noise estimate looks at (the window's first ones)
 NOISE_SAMPLES = 1 << 20
 #: the paper's sensor resolution, nm rms (an emulator's default noise)
@@ -147,6 +153,22 @@ def tracking_floor(sigma_um: float, n: int, pp: float) -> dict[str, float]:
     """e_m and e_rms (%) that white sensor noise alone gives over ``n`` samples."""
     return {"e_m_pct": 100.0 * sigma_um * math.sqrt(2.0 * math.log(max(n, 2))) / pp,
             "e_rms_pct": 100.0 * sigma_um / pp}
+
+
+def settling(cycle_e_m_pct: list[float], floor: dict[str, float]) -> dict[str, Any] | None:
+    """The ``not_settled`` details when the first and last periods' e_m differ by more
+    than :data:`SETTLED_SHARE` of the larger and by more than ``NOISE_FACTOR`` sensor
+    noise rms (``floor``, :func:`tracking_floor`: the noise moves each period's largest
+    error by about its rms); None when settled or fewer than two periods were measured."""
+    if len(cycle_e_m_pct) < 2:
+        return None
+    first, last = cycle_e_m_pct[0], cycle_e_m_pct[-1]
+    change = abs(first - last)
+    if change > SETTLED_SHARE * max(first, last) and change > NOISE_FACTOR * floor["e_rms_pct"]:
+        return {"first_period_e_m_pct": first, "last_period_e_m_pct": last,
+                "change_pct_of_larger": 100.0 * change / max(first, last),
+                "limit_share": SETTLED_SHARE}
+    return None
 
 
 def hysteresis_floor(sigma_um: float, n: int, bins: int) -> float:

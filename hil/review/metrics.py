@@ -36,6 +36,7 @@ from hil.review.flags import (
     assess,
     hysteresis_floor,
     sensor_noise_um,
+    settling,
     tracking_floor,
 )
 from hil.review.signals import (
@@ -109,6 +110,15 @@ class Tracked:
     y: np.ndarray          #: position, um
     r_shift: np.ndarray    #: r(t - k* Ts), um
     tracking: Tracking
+
+    def cycle_e_m_pct(self) -> list[float]:
+        """e_m (eq. 27, %) of each whole period of the window in turn, at the window's k*
+        (a run in its periodic steady state gives the same figure every period)."""
+        t = self.tracking
+        p = max(1, round(len(self.y) / max(t.periods, 1)))
+        err = np.abs(self.y - self.r_shift)
+        return [float(100.0 * err[i * p:(i + 1) * p].max() / t.pp)
+                for i in range(len(self.y) // p)]
 
 
 #: bins of the H1 estimate below the -3 dB crossing that a bandwidth figure needs
@@ -371,6 +381,16 @@ def run_metrics(run: Run) -> dict[str, Any]:
             low = [k for k in ("e_m_pct", "e_rms_pct") if getattr(t, k) < NOISE_FACTOR * floor[k]]
             if low:
                 a.add("noise_floor", tracking=low, sensor_rms_um=sigma[0], source=sigma[1])
+            cyc = tw.cycle_e_m_pct()
+            out["tracking"]["cycle_e_m_pct"] = cyc
+            unsettled = settling(cyc, floor)
+            if unsettled is not None:
+                a.add("not_settled", **unsettled)
+                a.warnings.append(
+                    f"e_m changes from {cyc[0]:.3g} % to {cyc[-1]:.3g} % over the measured "
+                    f"periods: the run had not reached its periodic steady state (the "
+                    f"stage's hysteresis forgets its start over cycles); run more "
+                    f"--settle-cycles")
             hy = attempt("hysteresis", lambda: hysteresis(run, tw=tw))
             hl = attempt("hysteresis_lag_removed", lambda: hysteresis(run, True, tw))
             if hy is not None:

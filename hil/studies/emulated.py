@@ -30,10 +30,11 @@ from hil.loop import executive, experiments
 from hil.loop.bench import Bench
 from hil.review.metrics import tracking
 
-#: variants per task with the emulator (~0.3 s each on a busy machine)
+#: variants per task with the emulator (~0.5 s each on a busy machine)
 EMULATED_PER_BATCH = 2
-#: the emulated run: a 100 Hz triangle, one settling period and two measured
-RUN_PARAMS: dict[str, Any] = {"freq_hz": 100.0, "cycles": 2, "settle_cycles": 1}
+#: the emulated run: a 100 Hz triangle, ten settling periods (as ``hil run``'s default:
+#: the stage's hysteresis forgets its start per cycle) and two measured
+RUN_PARAMS: dict[str, Any] = {"freq_hz": 100.0, "cycles": 2, "settle_cycles": 10}
 
 
 @dataclass(frozen=True)

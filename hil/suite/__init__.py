@@ -64,7 +64,8 @@ def _cycles(f: float, quick: bool) -> tuple[int, int]:
     """(cycles, settle_cycles) of a triangle at ``f`` Hz."""
     if quick:
         return (1, 1) if f < 50 else (2, 1)
-    return (2, 1) if f < 5 else (5, 1) if f < 50 else (10, 2)
+    # settle as `hil run`'s triangle does: the hysteresis forgets its start per cycle
+    return (2, 2) if f < 5 else (5, 5) if f < 50 else (10, 10)
 
 
 def jobs(quick: bool = False) -> list[Job]:
