@@ -1,6 +1,6 @@
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-15T12:28:35Z'
+created_utc: '2026-12-15T13:48:42Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -12,21 +12,21 @@ plant:
   band_hz: [1.0, 4000.0]
   sensor_v_per_um: 0.148
   description: unloaded stage, first resonance near 1616 Hz (paper IV.D)
-dpf: {tau_s: 0.00034416884939139804, g: 0.03141573310913063}
-pi: {kp: 0.5339771166452493, ki: 1443.6633560438538, chosen_by: joint, model: discrete}
+dpf: {tau_s: 0.0, g: 0.0}
+pi: {kp: 0.5386794039461968, ki: 1460.2879663422652, chosen_by: joint, model: discrete}
 joint:
-  ratio: 0.07548556577462014
-  evaluations: 1671
-  seconds: 1.5489714519999325
+  ratio: 0.07476728223996838
+  evaluations: 5417
+  seconds: 3.915481006000846
   plants: [stage-paper, stage-loaded]
   quick: false
 predictions:
-  continuous: {bandwidth_hz: 180.42457454497548, flat_band_hz: 87.69611922122168, peak_db: -1.6497782353595023e-05,
-    gm_db: 7.299843116366588, pm_deg: 89.05986857593905, rise_s: 0.0016839445427099058, settling_s: 0.00377296371912533,
-    overshoot_pct: 0.0, stable: true, spectral_abscissa: -1003.6226797748791}
-  discrete: {bandwidth_hz: 457.72196042881376, flat_band_hz: 381.96100633425704, peak_db: 0.41632871087442047,
-    gm_db: 7.651015505554673, pm_deg: 57.8255488153053, rise_s: 0.0007936774979480616, settling_s: 0.002603369830563469,
-    overshoot_pct: 9.661327446301904, stable: true, spectral_abscissa: -1239.2401490666325, gm_plant_input_db: 7.495677682987976,
-    pm_plant_input_deg: 57.38905692661308}
-  bench: {file: link study on benches/emulated-can1m.yaml, ts_s: 0.0003333333333333333, dpf_interp_order: 1, link_delay_samples: 0,
-    compute_delay_samples: 1}
+  continuous: {bandwidth_hz: 183.37915308391473, flat_band_hz: 89.47847963026052, peak_db: -1.581156598384846e-05,
+    gm_db: 6.788936775422647, pm_deg: 88.58506046765221, rise_s: 0.001621035746467674, settling_s: 0.003759859846360553,
+    overshoot_pct: 2.4857028790847835e-05, stable: true, spectral_abscissa: -892.1018019666744}
+  discrete: {bandwidth_hz: 461.01857919411265, flat_band_hz: 380.21351244564386, peak_db: 0.42909360837323207,
+    gm_db: 7.6664359083301035, pm_deg: 57.45456642131745, rise_s: 0.0007863028892235087, settling_s: 0.0026305194727297707,
+    overshoot_pct: 9.684100203598355, stable: true, spectral_abscissa: -1204.3133656280795, gm_plant_input_db: 7.6664359083301035,
+    pm_plant_input_deg: 57.45456642131745}
+  bench: {file: logs/suite-20261215T134739/studies/link-can1m.yaml, ts_s: 0.0003333333333333333, dpf_interp_order: 1,
+    link_delay_samples: 0, compute_delay_samples: 1}

@@ -1,6 +1,6 @@
 kind: hil-design
 software: {name: piezo-hil, version: 0.1.0}
-created_utc: '2026-12-15T12:28:32Z'
+created_utc: '2026-12-15T13:48:05Z'
 plant:
   name: stage-paper
   source: Li et al., High-Bandwidth Control of Nanopositioning Stages via an Inner-Loop Delayed Position
@@ -12,21 +12,21 @@ plant:
   band_hz: [1.0, 4000.0]
   sensor_v_per_um: 0.148
   description: unloaded stage, first resonance near 1616 Hz (paper IV.D)
-dpf: {tau_s: 9.796845131161794e-05, g: 0.39556604364434766}
-pi: {kp: 0.27394008475747367, ki: 3041.4437515202526, chosen_by: joint, model: discrete}
+dpf: {tau_s: 0.0003250243466671197, g: 0.15258618164092103}
+pi: {kp: 0.445581759733939, ki: 3380.3676166180703, chosen_by: joint, model: discrete}
 joint:
-  ratio: 0.6533598198480738
-  evaluations: 1681
-  seconds: 2.122663940000166
+  ratio: 0.5704228034797574
+  evaluations: 5520
+  seconds: 5.454985373000454
   plants: [stage-paper, stage-loaded]
   quick: false
 predictions:
-  continuous: {bandwidth_hz: 693.9333403988162, flat_band_hz: 500.00811041604413, peak_db: 0.16611457881936437,
-    gm_db: 9.091939432028077, pm_deg: 59.79994098183482, rise_s: 0.0004169548893960618, settling_s: 0.001722911510659528,
-    overshoot_pct: 6.45908203411274, stable: true, spectral_abscissa: -1852.57436583989}
-  discrete: {bandwidth_hz: 740.2385935381852, flat_band_hz: 567.7655899516179, peak_db: 0.4770752507226223,
-    gm_db: 9.116756033873187, pm_deg: 56.58284802918267, rise_s: 0.000409203017879177, settling_s: 0.0017477606346066935,
-    overshoot_pct: 7.88185305185205, stable: true, spectral_abscissa: -2212.6712446393412, gm_plant_input_db: 7.377855050788349,
-    pm_plant_input_deg: 53.38973126302993}
-  bench: {file: link study on benches/emulated.yaml, ts_s: 5.0e-05, dpf_interp_order: 1, link_delay_samples: 0,
-    compute_delay_samples: 0}
+  continuous: {bandwidth_hz: 924.8897883597369, flat_band_hz: 624.9359226183701, peak_db: 0.043335789766000686,
+    gm_db: 8.253539690011166, pm_deg: 60.515644629851636, rise_s: 0.00034342856014640203, settling_s: 0.0014700832728637907,
+    overshoot_pct: 4.1956466015937055, stable: true, spectral_abscissa: -1965.048634381321}
+  discrete: {bandwidth_hz: 935.5897167254655, flat_band_hz: 720.5824373962682, peak_db: 0.45199409680996755,
+    gm_db: 8.35825313221865, pm_deg: 56.70393369963601, rise_s: 0.0003375405238153972, settling_s: 0.0014590978467291886,
+    overshoot_pct: 7.291659607954104, stable: true, spectral_abscissa: -2075.6151251683996, gm_plant_input_db: 7.608595111105626,
+    pm_plant_input_deg: 53.13035330576426}
+  bench: {file: logs/suite-20261215T134739/studies/link-ideal.yaml, ts_s: 5.0e-05, dpf_interp_order: 1,
+    link_delay_samples: 0, compute_delay_samples: 0}

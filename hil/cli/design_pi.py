@@ -219,14 +219,17 @@ def cmd_joint(args: argparse.Namespace) -> int:
                        progress=progress)
     out = res.to_dict()
     if args.out:
-        root = complex(dpf_rightmost(design.plant, res.g, res.tau_s)[0])
+        method = {"name": "joint", "plants": [design.plant.name, loaded.name],
+                  "objective": out["objective"], "gm_db_min": args.gm_db,
+                  "pm_deg_min": args.pm_deg, "peak_db_max": args.peak_db, "bench": bench_path}
+        if res.g == 0.0:        # a PI: no DPF section (run it with --controller pi)
+            dpf: dict[str, Any] = {"tau_s": 0.0, "g": 0.0, "method": method}
+        else:
+            root = complex(dpf_rightmost(design.plant, res.g, res.tau_s)[0])
+            dpf = {"tau_s": res.tau_s, "g": res.g, "root": {"re": root.real, "im": root.imag},
+                   "residual": None, "rightmost_confirmed": True, "method": method}
         new = Design(plant=design.plant, sections={
-            "dpf": {"tau_s": res.tau_s, "g": res.g, "root": {"re": root.real, "im": root.imag},
-                    "residual": None, "rightmost_confirmed": True,
-                    "method": {"name": "joint", "plants": [design.plant.name, loaded.name],
-                               "objective": out["objective"],
-                               "gm_db_min": args.gm_db, "pm_deg_min": args.pm_deg,
-                               "peak_db_max": args.peak_db, "bench": bench_path}},
+            "dpf": dpf,
             "pi": {"kp": res.kp, "ki": res.ki, "gm_db_min": args.gm_db,
                    "pm_deg_min": args.pm_deg, "chosen_by": "joint", "model": "discrete",
                    "peak_db_max": args.peak_db},
@@ -269,6 +272,9 @@ def cmd_joint(args: argparse.Namespace) -> int:
               f"bw {q['bandwidth_hz']:.0f} Hz, flat {q['flat_band_hz']:.0f} Hz"
               for q in pa["per_plant"]))
     print(f"  near-active constraints: {', '.join(res.active) or 'none'}")
+    if res.g == 0.0:
+        print("  the DPF buys nothing on this bench: the best design is a PI "
+              "(run it with --controller pi)")
     return 0
 
 

@@ -411,6 +411,8 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
                                             float(np.exp(v[3]))),
                     [sp.g_range, sp.tau_samples, sp.kp_range, kb], sp, progress, "PI+DPF")
     g, tau_s, kp, ki = float(x[0]), float(x[1]) * ts, float(x[2]), float(np.exp(x[3]))
+    if g == 0.0:        # on the box's edge: the DPF buys nothing here, the design is a PI
+        tau_s = 0.0
     xp, pi_ok = _search(lambda v: objective(0.0, 0.0, float(v[0]), float(np.exp(v[1]))),
                         [sp.kp_range, kb], sp, progress, "PI alone")
     pkp, pki = float(xp[0]), float(np.exp(xp[1]))

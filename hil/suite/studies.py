@@ -151,7 +151,7 @@ def _noise(quick: bool, ts_s: float = 5e-5) -> dict[str, Any]:
 
 
 def _tri(quick: bool) -> dict[str, Any]:
-    return {"freq_hz": 100.0, "cycles": 2 if quick else 10, "settle_cycles": 1 if quick else 2}
+    return {"freq_hz": 100.0, "cycles": 2 if quick else 10, "settle_cycles": 1 if quick else 10}
 
 
 def _em(rv: Reviewed) -> tuple[float | None, float | None]:
@@ -331,16 +331,18 @@ def link_study(bench: Bench, designs: dict[str, Design], design_dir: Path, bench
                                  "design_from": where}
         for who, d in (("joint", jd), ("paper", designs["pi+dpf"])):
             pb = predicted_bands(d.plant, *_gains(d), lb.timing())
+            # a joint design at g = 0 is a PI: the DPF buys nothing at this Ts
+            ctrl = "pi+dpf" if d.g != 0 and d.tau_s > 0 else "pi"
             fig: dict[str, Any] = {"gains": dict(zip(("g", "tau_s", "kp", "ki"), _gains(d),
                                                      strict=True)),
-                                   "predicted": pb}
-            gate = preflight(lb, d, "pi+dpf")
+                                   "predicted": pb, "controller": ctrl}
+            gate = preflight(lb, d, ctrl)
             fig["preflight"] = "passes" if gate.ok else "; ".join(gate.reasons)
             if pb["stable"] and (gate.ok or lb.emulator is not None):
-                rv = _run(lb, d, "bandwidth", _noise(quick, ts), "pi+dpf", logs, progress, key)
+                rv = _run(lb, d, "bandwidth", _noise(quick, ts), ctrl, logs, progress, key)
                 out_logs.append(rv.run.path)
                 fig["emulated"] = measured_bands(rv) if "error" not in rv.m else {}
-                rv = _run(lb, d, "triangle", _tri(quick), "pi+dpf", logs, progress, key)
+                rv = _run(lb, d, "triangle", _tri(quick), ctrl, logs, progress, key)
                 out_logs.append(rv.run.path)
                 em_loop, em_stage = _em(rv)
                 fig["e_m_100hz_loop_pct"], fig["e_m_100hz_stage_pct"] = em_loop, em_stage
@@ -351,8 +353,9 @@ def link_study(bench: Bench, designs: dict[str, Design], design_dir: Path, bench
         for who in ("joint", "paper"):
             f = e[who]
             em = f.get("emulated", {})
+            who_c = who if f.get("controller", "pi+dpf") == "pi+dpf" else f"{who} (PI alone)"
             rows.append([e["label"], f"{e['ts_s'] * 1e6:.2f}", str(e["compute_delay_samples"]),
-                         who, _f(f["predicted"]["bandwidth_hz"]), _f(em.get("bandwidth_hz")),
+                         who_c, _f(f["predicted"]["bandwidth_hz"]), _f(em.get("bandwidth_hz")),
                          _f(f["predicted"]["flat_1db_hz"]), _f(em.get("flat_1db_hz")),
                          _f(f.get("e_m_100hz_loop_pct")), _f(f.get("e_m_100hz_stage_pct")),
                          ("stable" if f["predicted"]["stable"] else "UNSTABLE (not run)")
