@@ -1,8 +1,9 @@
-"""Benchmark: a full ``hil design pi`` plus ``hil design check`` run, and their parts.
+"""Benchmark: a full ``hil design pi`` plus ``hil design check`` run, and their parts;
+then ``hil design joint``'s search beside the evolution and one simplex alone.
 
 Run: ``.venv/bin/python benchmarks/bench_pi.py``. Prints seconds (wall, best of N)
 side by side; no targets are asserted (the issue asks for the figure). Interactive
-use wants the pair under ~2 s.
+use wants the pair under ~2 s; the joint search <= 10 s (issue 10).
 """
 
 from __future__ import annotations
@@ -17,8 +18,10 @@ from pathlib import Path
 
 from hil.cli import main
 from hil.design.designfile import load_design
+from hil.design.joint import JointSpec, joint_design
 from hil.design.locus import continuous_model, margin_region
 from hil.design.pi import best_in_region
+from hil.design.plant import load_plant
 from hil.design.predict_ct import predict_continuous
 from hil.design.predict_dt import predict_discrete
 from hil.loop.bench import load_bench
@@ -76,5 +79,31 @@ def bench() -> None:
           f"{'met' if total < 2 else 'missed'})")
 
 
+
+def bench_joint() -> None:
+    """The joint search (nominal + loaded stage) against the evolution and one simplex
+    alone (no Sobol multi-start): seconds and the worst-case ratio each finds, per seed."""
+    timing = load_bench(ROOT / "benches/emulated.yaml").timing()
+    plants = [load_plant(ROOT / "designs/stage-paper.yaml"),
+              load_plant(ROOT / "designs/stage-loaded.yaml")]
+    print(f"\n{'joint design (2 plants), seed':40s}{'seconds':>10s}{'ratio':>9s}"
+          f"{'evolution+simplex s':>21s}{'ratio':>9s}{'time x':>8s}")
+    worst = 0.0
+    for seed in (10, 11, 12):
+        t0 = time.perf_counter()
+        full = joint_design(plants, timing, JointSpec(seed=seed))
+        t_full = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        bare = joint_design(plants, timing, JointSpec(seed=seed, sample_per_dim=0,
+                                                      starts_per_dim=0))
+        t_bare = time.perf_counter() - t0
+        worst = max(worst, t_full)
+        print(f"{seed:<40d}{t_full:10.2f}{full.ratio:9.4f}{t_bare:21.2f}{bare.ratio:9.4f}"
+              f"{t_full / t_bare:8.2f}")
+    print(f"{'slowest joint search':40s}{worst:10.2f}   (target <= 10 s: "
+          f"{'met' if worst <= 10 else 'missed'})")
+
+
 if __name__ == "__main__":
     bench()
+    bench_joint()
