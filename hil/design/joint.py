@@ -421,8 +421,8 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
                           f"GM >= {sp.gm_db} dB, PM >= {sp.pm_deg} deg (outer loop and plant "
                           f"input), peak <= {sp.peak_db} dB "
                           "constraints with a stable sampled loop on every plant")
-    per = _confirm(plants, timing, g, tau_s, kp, ki, ref, sp)
-    pi_per = _confirm(plants, timing, 0.0, 0.0, pkp, pki, ref, sp)
+    per = _confirm(plants, timing, g, tau_s, kp, ki, ref)
+    pi_per = _confirm(plants, timing, 0.0, 0.0, pkp, pki, ref)
     pi_ratio = max(max(pp["ratio"].values()) for pp in pi_per)
     pi_alone = {"kp": pkp, "ki": pki, "ratio": pi_ratio,
                 "feasible": pi_ok,
@@ -441,7 +441,7 @@ def joint_design(plants: list[Plant], timing: BenchTiming, spec: JointSpec | Non
 
 
 def _confirm(plants: list[Plant], timing: BenchTiming, g: float, tau_s: float, kp: float,
-             ki: float, ref: dict[str, float], sp: JointSpec) -> list[dict[str, Any]]:
+             ki: float, ref: dict[str, float]) -> list[dict[str, Any]]:
     """Full-resolution figures of a design on every plant, beside the reference's."""
     out = []
     for p in plants:
@@ -455,7 +455,6 @@ def _confirm(plants: list[Plant], timing: BenchTiming, g: float, tau_s: float, k
                     "ratio": {k: em[k] / er[k] for k in em},
                     "discrete": d, "paper_discrete": dr,
                     "continuous": predict_continuous(p, g, tau_s, kp, ki)})
-    del sp
     return out
 
 

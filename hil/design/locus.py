@@ -331,6 +331,30 @@ def peak_db(model: FreqModel, kp: float, ki: float) -> float:
     return float(20 * np.log10(np.max(np.abs(model.closed(kp, ki)))))
 
 
+def frequency_figures(model: FreqModel, kp: float, ki: float) -> dict[str, float]:
+    """The frequency-domain figures of a loop, as every prediction reports them.
+
+    Parameters
+    ----------
+    model : FreqModel
+        Continuous or discrete outer loop.
+    kp, ki : float
+        PI gains (``ki`` in 1/s).
+
+    Returns
+    -------
+    dict
+        ``bandwidth_hz`` (:func:`bandwidth`), ``flat_band_hz`` (+/-1 dB,
+        :func:`flat_band`), ``peak_db`` (:func:`peak_db`), ``gm_db`` and ``pm_deg``
+        (:func:`loop_margins`).
+    """
+    m = loop_margins(model, kp, ki)
+    return {"bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
+            "flat_band_hz": flat_band(model, kp, ki) / (2 * np.pi),
+            "peak_db": peak_db(model, kp, ki), "gm_db": float(m.gm_db),
+            "pm_deg": float(m.pm_deg)}
+
+
 def _ripple(mag: FArr, i_bw: NDArray[np.int_], has: NDArray[np.bool_]) -> FArr:
     """Largest rise of ``|T|`` (dB) over its lowest value at lower frequency, in the passband."""
     mdb = 20 * np.log10(mag)

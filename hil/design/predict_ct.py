@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from scipy.linalg import expm
 from scipy.signal import tf2ss
 
-from hil.design.locus import FArr, bandwidth, continuous_model, flat_band, loop_margins, peak_db
+from hil.design.locus import FArr, continuous_model, frequency_figures
 from hil.design.plant import Plant
 from hil.errors import DesignError
 
@@ -263,16 +263,9 @@ def predict_continuous(plant: Plant, g: float, tau_s: float, kp: float,
         ill-posed (``1 + kp D = 0``), see :func:`closed_loop_dde`.
     """
     model = continuous_model(plant, g, tau_s)
-    m = loop_margins(model, kp, ki)
     dde = closed_loop_dde(plant, g, tau_s, kp, ki)
     sa = spectral_abscissa(dde)
-    out: dict[str, Any] = {
-        "bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
-        "flat_band_hz": flat_band(model, kp, ki) / (2 * np.pi),
-        "peak_db": peak_db(model, kp, ki),
-        "gm_db": m.gm_db,
-        "pm_deg": m.pm_deg,
-    }
+    out: dict[str, Any] = frequency_figures(model, kp, ki)
     fig = None
     if sa < 0:
         t, y = step_response(dde)

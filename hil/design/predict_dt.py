@@ -36,10 +36,8 @@ from hil.design.locus import (
     FArr,
     FreqModel,
     RespFn,
-    bandwidth,
-    flat_band,
+    frequency_figures,
     loop_margins,
-    peak_db,
     reference_frequency,
 )
 from hil.design.plant import Plant
@@ -481,14 +479,7 @@ def predict_discrete(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
     cl = closed_loop(plant, g, tau_s, kp, ki, timing, zd=zd)
     rho = cl.spectral_radius()
     stable = rho < 1.0
-    m = loop_margins(model, kp, ki)
-    out: dict[str, Any] = {
-        "bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
-        "flat_band_hz": flat_band(model, kp, ki) / (2 * np.pi),
-        "peak_db": peak_db(model, kp, ki),
-        "gm_db": m.gm_db,
-        "pm_deg": m.pm_deg,
-    }
+    out: dict[str, Any] = frequency_figures(model, kp, ki)
     mi = loop_margins(input_loop_model(plant, g, tau_s, timing, zd=zd), kp, ki)
     out["gm_plant_input_db"] = mi.gm_db
     out["pm_plant_input_deg"] = mi.pm_deg

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from hil.compute.engine import Batch, batches
-from hil.design.locus import FreqModel, bandwidth, flat_band, loop_margins, peak_db
+from hil.design.locus import FreqModel, flat_band, frequency_figures
 from hil.design.plant import Plant
 from hil.design.predict_ct import closed_loop_dde, spectral_abscissa
 from hil.design.predict_dt import BenchTiming, closed_loop, discrete_abscissa, discrete_model
@@ -224,16 +224,15 @@ def variant_figures(common: RobustCommon, params: Mapping[str, float]) -> dict[s
         g, tau, kp, ki, tm = common.g, common.tau_s, common.kp, common.ki, common.timing
         rho = closed_loop(p, g, tau, kp, ki, tm).spectral_radius()
         model = discrete_model(p, g, tau, tm)
-        m = loop_margins(model, kp, ki)
         stable = rho < 1.0
+        fig = frequency_figures(model, kp, ki)
         row.update({
             "stable": bool(stable), "spectral_abscissa": discrete_abscissa(rho, tm.ts_s),
             "stable_continuous": bool(spectral_abscissa(closed_loop_dde(p, g, tau, kp, ki))
                                       < 0),
-            "gm_db": float(m.gm_db), "pm_deg": float(m.pm_deg),
-            "bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
-            "flat_band_hz": flat_band_hz(model, kp, ki),
-            "peak_db": float(peak_db(model, kp, ki)),
+            "gm_db": fig["gm_db"], "pm_deg": fig["pm_deg"],
+            "bandwidth_hz": fig["bandwidth_hz"], "flat_band_hz": fig["flat_band_hz"],
+            "peak_db": fig["peak_db"],
             "e_m_100hz_pct": predicted_em_pct(model, kp, ki) if stable else math.nan,
             "error": None,
         })

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hil.errors import LogError
+from hil.log.messages import read_records
 
 CAN_TOPIC = "/can"
 CAN_SCHEMA_NAME = "hil_msgs/msg/CanFrame"
@@ -53,29 +54,18 @@ def read_can_frames(path: str | Path) -> np.ndarray:
     A log without the channel, or one whose ``/can`` schema is not this one, is a
     :class:`~hil.errors.LogError` naming the file.
     """
-    from mcap.exceptions import McapError
-    from mcap.reader import NonSeekingReader
-
     p = Path(path)
     payloads: list[bytes] = []
     try:
-        with open(p, "rb") as f:
-            it = NonSeekingReader(f).iter_messages(topics=[CAN_TOPIC], log_time_order=False)
-            while True:
-                try:
-                    schema, _, msg = next(it)
-                except StopIteration:
-                    break
-                except (McapError, EOFError, struct.error, ValueError, RuntimeError):
-                    break        # the torn end of a killed run
-                if schema is None or schema.name != CAN_SCHEMA_NAME or \
-                        schema.data.decode("utf-8", "replace") != CAN_SCHEMA_TEXT:
-                    raise LogError(f"{p}: channel {CAN_TOPIC}: expected schema "
-                                   f"{CAN_SCHEMA_NAME} as hil.log.canframes writes it")
-                if len(msg.data) != CAN_STRUCT.size:
-                    raise LogError(f"{p}: a {CAN_TOPIC} message of {len(msg.data)} bytes, "
-                                   f"expected {CAN_STRUCT.size}")
-                payloads.append(msg.data)
+        for schema, _, msg in read_records(p, CAN_TOPIC):
+            if schema is None or schema.name != CAN_SCHEMA_NAME or \
+                    schema.data.decode("utf-8", "replace") != CAN_SCHEMA_TEXT:
+                raise LogError(f"{p}: channel {CAN_TOPIC}: expected schema "
+                               f"{CAN_SCHEMA_NAME} as hil.log.canframes writes it")
+            if len(msg.data) != CAN_STRUCT.size:
+                raise LogError(f"{p}: a {CAN_TOPIC} message of {len(msg.data)} bytes, "
+                               f"expected {CAN_STRUCT.size}")
+            payloads.append(msg.data)
     except FileNotFoundError:
         raise LogError(f"{p}: no such log file") from None
     except OSError as exc:

@@ -45,9 +45,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 from mcap.data_stream import RecordBuilder
-from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.reader import NonSeekingReader
 from mcap.records import (
     Attachment,
     AttachmentIndex,
@@ -67,6 +65,7 @@ from mcap.records import (
 from hil import __version__
 from hil.errors import LogError
 from hil.log.canframes import CAN_SCHEMA_NAME, CAN_SCHEMA_TEXT, CAN_STRUCT, CAN_TOPIC
+from hil.log.messages import read_records
 from hil.log.schema import (
     LOOP_FIELDS,
     LOOP_SCHEMA_NAME,
@@ -587,19 +586,7 @@ class Recorder:
 
 def read_messages(path: Path, topic: str | None = None
                   ) -> Iterator[tuple[str, Message]]:
-    """Every message of a log in file order, including a torn file's complete chunks.
-
-    A finished file reads like any MCAP file; a file whose writer was killed
-    yields everything up to its last complete chunk and then stops.
-    """
-    with open(path, "rb") as f:
-        reader = NonSeekingReader(f)
-        it = reader.iter_messages(topics=[topic] if topic else None, log_time_order=False)
-        while True:
-            try:
-                _, ch, msg = next(it)
-            except StopIteration:
-                return
-            except (McapError, EOFError, struct.error, ValueError, RuntimeError):
-                return           # the torn end of a killed run
-            yield ch.topic, msg
+    """Every (topic, message) of a log in file order, including a torn file's complete
+    chunks (:func:`hil.log.messages.read_records`)."""
+    for _, ch, msg in read_records(path, topic):
+        yield ch.topic, msg

@@ -33,7 +33,7 @@ from drivers.linkbudget import budget
 from hil import paper_values, yamlio
 from hil.design.designfile import Design, load_design
 from hil.design.joint import JointSpec, joint_design
-from hil.design.locus import bandwidth
+from hil.design.locus import bandwidth, flat_band, peak_db
 from hil.design.plant import Plant, load_plant
 from hil.design.predict_dt import (
     BenchTiming,
@@ -48,7 +48,6 @@ from hil.loop.bench import Bench, load_bench
 from hil.loop.boxconfig import box_config
 from hil.loop.preflight import preflight
 from hil.review.report import Reviewed, Table, review
-from hil.review.signals import flat_band_hz
 
 #: the common period of the 100 Hz and 250 Hz triangles' sample grids, s
 WHOLE_S = 0.002
@@ -109,14 +108,13 @@ def linear_em(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
 
 def predicted_bands(plant: Plant, g: float, tau_s: float, kp: float, ki: float,
                     timing: BenchTiming) -> dict[str, Any]:
-    """Predicted -3 dB and +/-1 dB bandwidths (Hz), peak and stability of the sampled loop."""
+    """Predicted -3 dB and +/-1 dB bandwidths (Hz), peak and stability of the sampled loop,
+    by the definitions of ``hil design check`` (:mod:`hil.design.locus`)."""
     model = discrete_model(plant, g, tau_s, timing)
-    w = model.w_grid
-    mag = 20 * np.log10(np.maximum(np.abs(model.closed(kp, ki, w)), 1e-300))
     stable = closed_loop(plant, g, tau_s, kp, ki, timing).spectral_radius() < 1.0
     return {"bandwidth_hz": bandwidth(model, kp, ki) / (2 * np.pi),
-            "flat_1db_hz": flat_band_hz(w / (2 * np.pi), mag), "peak_db": float(mag.max()),
-            "stable": bool(stable)}
+            "flat_1db_hz": flat_band(model, kp, ki) / (2 * np.pi),
+            "peak_db": peak_db(model, kp, ki), "stable": bool(stable)}
 
 
 def measured_bands(rv: Reviewed) -> dict[str, Any]:

@@ -1,0 +1,38 @@
+"""Reading the messages of a log written by :mod:`hil.log.recorder`, torn or not.
+
+The fast, column-wise reader is :mod:`hil.log.reader`; this is the plain iterator the
+recorder's tests, ``/can`` and small tools use.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader
+from mcap.records import Channel, Message, Schema
+
+__all__ = ["read_records"]
+
+
+def read_records(path: str | Path, topic: str | None = None
+                 ) -> Iterator[tuple[Schema | None, Channel, Message]]:
+    """Every (schema, channel, message) of a log in file order, including a torn file's
+    complete chunks.
+
+    A finished file reads like any MCAP file; a file whose writer was killed
+    yields everything up to its last complete chunk and then stops.
+    """
+    with open(path, "rb") as f:
+        reader = NonSeekingReader(f)
+        it = reader.iter_messages(topics=[topic] if topic else None, log_time_order=False)
+        while True:
+            try:
+                rec = next(it)
+            except StopIteration:
+                return
+            except (McapError, EOFError, struct.error, ValueError, RuntimeError):
+                return           # the torn end of a killed run
+            yield rec
