@@ -138,7 +138,9 @@ def test_realtime_run_logs_timing(tmp_path: Path) -> None:
 def test_realtime_recorder_chunks(tmp_path: Path, realtime: dict[str, object],
                                   per_chunk: int) -> None:
     b = bench(tmp_path, pacing="realtime", ts_s=2e-4, realtime=realtime)
-    res = run(b, paper_design(), make("hold", {"duration_s": 0.3}), "pi",
+    # 3000 steps: an event (a first overrun on a loaded machine) flushes one chunk early
+    # and still leaves full ones after it
+    res = run(b, paper_design(), make("hold", {"duration_s": 0.6}), "pi",
               out=tmp_path / "rt.mcap")
     assert res.exit_code == 0
     with open(res.path, "rb") as f:
